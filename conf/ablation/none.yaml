@@ -1,0 +1,2 @@
+# No ablation: the paper's model.
+name: none

@@ -1,0 +1,2 @@
+name: none
+save_dir: null

@@ -1,0 +1,3 @@
+# TensorBoard event files go to <run dir>/tensorboard/<stage>.
+name: tensorboard
+save_dir: ${paths.output_dir}/tensorboard

@@ -1,0 +1,15 @@
+# @package _global_
+# The supplement's numbers: 500 trajectories per scene (100 per setting), 300 frames,
+# 6 views, Table 2's particle counts. Meant for a GPU.
+scale:
+  name: paper
+  trajectories_per_setting: 100
+  frames: 300
+  views: 6
+  resolution: 128
+  particle_count_factor: 1.0
+  substep_factor: 1.0
+  grid_resolution_factor: 1.0
+device: auto
+perception: {}
+dynamics: {}

@@ -1,0 +1,47 @@
+# FluidPour: a kinematic "arm" tilts a source container back and forth above a
+# target container and pours liquid into it. Physical facts of the scene only.
+name: fluid_pour
+# Metres per paper scene unit: Table 2's sizes, delta and d_min are multiplied by it.
+# Quantities the paper states in centimetres (arm ranges, point grid extent) are real cm.
+unit_m: 0.2
+materials: [fluid]              # free matter the dynamics model predicts
+shapes: [source_container, target_container]   # known (actuated or static) shapes
+classes: [background, fluid, source_container, target_container]   # mask ids 0..3
+cubes: false
+fluid:
+  particle_size_m: 0.007        # at scale=paper; smaller scales coarsen it
+  viscosity: 0.005
+wall_m: 0.02                    # container wall thickness (1 cm leaked 3.9 % of SPH liquid)
+frame_dt: 0.0333333             # 30 frames per second
+# Table 2. Sizes in paper units (X, Y width/depth; Z height); water = particle count.
+settings:
+  env1: {split: interpolate, source: [0.53, 0.53, 1.24], target: [1.35, 1.35, 0.74], water: 5125}
+  env2: {split: interpolate, source: [0.53, 0.81, 1.24], target: [1.35, 1.35, 0.74], water: 5125}
+  env3: {split: interpolate, source: [0.81, 0.53, 1.24], target: [1.35, 1.35, 0.74], water: 6125}
+  env4: {split: interpolate, source: [0.81, 0.81, 1.24], target: [1.35, 1.35, 0.74], water: 5375}
+  extrapolate: {split: extrapolate, source: [0.81, 0.81, 1.24], target: [1.35, 1.35, 0.74], water: 7625}
+# Arm ranges of the supplement (cm, paper axes: Y up). arm_offset_m maps them into the
+# world frame (z up): x = X + off_x, y = Z + off_y, z = Y + off_z (source container centre).
+arm:
+  x_cm: [-29.11, -12.66]
+  y_cm: [42.0, 60.0]
+  z_cm: [-7.78, 7.78]
+  offset_m: [0.06, 0.0, -0.10]
+  tilt_deg: [0.0, 115.0]        # tilt about the world y axis, towards +x
+  tilt_speed_deg_s: [45.0, 110.0]
+# Point-cloud read-out grid (paper: 40^3 over a 55 cm cube at the table's centre).
+grid:
+  resolution: 40
+  extent: 55
+  extent_unit: cm
+  center_m: [-0.05, 0.0, 0.275]
+fps_ratio: 0.05
+delta: 0.2                      # neighbour radius, paper units
+d_min: 0.08                     # spacing-loss threshold, paper units
+bounds_m: [[-0.45, -0.45, 0.0], [0.45, 0.45, 0.8]]   # simulation domain
+cameras:
+  target_m: [-0.05, 0.0, 0.22]
+  radius_m: 1.0
+  elevations_deg: [20, 45, 20, 45, 20, 70]
+  azimuths_deg: [0, 60, 120, 180, 240, 300]
+  fov_deg: 50

@@ -1,0 +1,43 @@
+# GranularPush: a flat pusher, perpendicular to its motion, sweeps a granular pile
+# in straight lines from a random start to a random end point on the table.
+name: granular_push
+# Metres per paper unit. The paper gives no real-world size for this scene ("we ignore
+# the specific number ... no robot arm as reference"), so its grid extent (6) is read in
+# paper units too: 6 x 0.07 m = 42 cm of table.
+unit_m: 0.07
+materials: [granular]
+shapes: [pusher]
+classes: [background, granular, pusher]
+cubes: false
+granular:
+  particle_size_m: 0.006
+  grid_density: 106.7           # MPM grid cells per metre
+pusher:
+  width: 3.0                    # paper units (21 cm)
+  height: 1.0
+  thickness: 0.15
+  speed_m_s: 0.15
+frame_dt: 0.0333333
+settings:
+  env1: {split: interpolate, grains: 2197}
+  env2: {split: interpolate, grains: 4032}
+  env3: {split: interpolate, grains: 5832}
+  env4: {split: interpolate, grains: 9261}
+  extrapolate: {split: extrapolate, grains: 12167}
+pile_offset_m: 0.05             # the pile's centre is uniform in +-this around the table centre
+push_length_m: [0.08, 0.16]
+grid:
+  resolution: 70
+  extent: 6
+  extent_unit: paper
+  center_m: [0.0, 0.0, 0.21]
+fps_ratio: 0.10
+delta: 0.15
+d_min: 0.08
+bounds_m: [[-0.3, -0.3, 0.0], [0.3, 0.3, 0.25]]
+cameras:
+  target_m: [0.0, 0.0, 0.03]
+  radius_m: 0.75
+  elevations_deg: [30, 55, 30, 55, 30, 80]
+  azimuths_deg: [0, 60, 120, 180, 240, 300]
+  fov_deg: 50

@@ -1,0 +1,138 @@
+"""Start-up validation of the composed config and the sizes derived from it.
+
+Every check raises ``ConfigError`` naming the key and what is allowed, before any
+stage does work. Derived lengths (delta, d_min, grid extent) come from the paper's
+numbers in the scenario file and the scene's ``unit_m`` — never written twice.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from omegaconf import DictConfig
+
+STAGES = ("generate", "perception", "points", "dynamics", "evaluate", "all")
+DEVICES = ("cpu", "cuda", "auto")
+MATERIALS = ("fluid", "rigid", "granular")
+SPLITS = ("interpolate", "extrapolate")
+EXTENT_UNITS = ("cm", "paper")
+
+
+class ConfigError(ValueError):
+    """An invalid configuration value; the message names the key and the allowed values."""
+
+
+def _require(ok: bool, key: str, value, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"invalid config: {key}={value!r}; allowed: {allowed}")
+
+
+def _positive_int(cfg: DictConfig, key: str, minimum: int = 1) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, key, value,
+             f"an integer >= {minimum}")
+
+
+def _positive_float(cfg: DictConfig, key: str) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+             and math.isfinite(value), key, value, "a finite number > 0")
+
+
+def _get(cfg: DictConfig, dotted: str):
+    node = cfg
+    for part in dotted.split("."):
+        if not isinstance(node, DictConfig) or part not in node:
+            raise ConfigError(f"invalid config: missing key {dotted!r}")
+        node = node[part]
+    return node
+
+
+def _one_of(cfg: DictConfig, key: str, allowed: Sequence[str]) -> None:
+    value = _get(cfg, key)
+    _require(value in allowed, key, value, " | ".join(map(str, allowed)))
+
+
+def validate(cfg: DictConfig) -> None:
+    """Check the whole composed config; raise ``ConfigError`` on the first bad value."""
+    _one_of(cfg, "stage", STAGES)
+    _one_of(cfg, "device", DEVICES)
+    _positive_int(cfg, "seed", minimum=0)
+    validate_scale(cfg.scale)
+    validate_scenario(cfg.scenario)
+
+
+def validate_scale(scale: DictConfig) -> None:
+    for key in ("trajectories_per_setting", "frames", "views", "resolution"):
+        _positive_int(scale, key)
+    _require(scale.frames >= 3, "scale.frames", scale.frames, "an integer >= 3 (velocities need history)")
+    for key in ("particle_count_factor", "substep_factor", "grid_resolution_factor"):
+        _positive_float(scale, key)
+    _require(scale.particle_count_factor <= 1.0, "scale.particle_count_factor", scale.particle_count_factor,
+             "a number in (0, 1]")
+
+
+def validate_scenario(sc: DictConfig) -> None:
+    _positive_float(sc, "unit_m")
+    for m in sc.materials:
+        _require(m in MATERIALS, "scenario.materials", list(sc.materials), f"a list drawn from {list(MATERIALS)}")
+    _require(len(sc.materials) > 0, "scenario.materials", list(sc.materials), "at least one material")
+    _require(list(sc.classes)[:1] == ["background"], "scenario.classes", list(sc.classes),
+             "a list starting with 'background'")
+    _require("rigid" in sc.materials or not sc.cubes, "scenario.cubes", sc.cubes,
+             "false unless 'rigid' is among scenario.materials")
+    _positive_float(sc, "frame_dt")
+    _positive_float(sc, "delta")
+    _positive_float(sc, "d_min")
+    _require(0 < sc.fps_ratio <= 1, "scenario.fps_ratio", sc.fps_ratio, "a number in (0, 1]")
+    _positive_int(sc.grid, "resolution", minimum=2)
+    _positive_float(sc.grid, "extent")
+    _one_of(sc.grid, "extent_unit", EXTENT_UNITS)
+    _require(len(sc.settings) > 0, "scenario.settings", dict(sc.settings), "at least one setting")
+    n_interp = 0
+    for name, s in sc.settings.items():
+        _one_of(s, "split", SPLITS)
+        n_interp += s.split == "interpolate"
+        for count_key in ("water", "grains", "cubes"):
+            if count_key in s:
+                _require(isinstance(s[count_key], int) and s[count_key] >= (0 if count_key == "cubes" else 1),
+                         f"scenario.settings.{name}.{count_key}", s[count_key], "a positive integer")
+    _require(n_interp > 0, "scenario.settings", list(sc.settings), "at least one interpolate setting")
+    cams = sc.cameras
+    _require(len(cams.elevations_deg) == len(cams.azimuths_deg), "scenario.cameras.azimuths_deg",
+             list(cams.azimuths_deg), "as many entries as scenario.cameras.elevations_deg")
+    _require(0 < cams.fov_deg < 180, "scenario.cameras.fov_deg", cams.fov_deg, "a number in (0, 180)")
+
+
+# ---- derived lengths -------------------------------------------------------------------
+
+def paper_to_m(sc: DictConfig, value: float) -> float:
+    """A length in the paper's scene units (Table 2, delta, d_min) in metres."""
+    return float(value) * float(sc.unit_m)
+
+
+def delta_m(sc: DictConfig) -> float:
+    """Neighbour radius of the dynamics graph, metres."""
+    return paper_to_m(sc, sc.delta)
+
+
+def d_min_m(sc: DictConfig) -> float:
+    """Spacing-loss threshold, metres."""
+    return paper_to_m(sc, sc.d_min)
+
+
+def grid_extent_m(sc: DictConfig) -> float:
+    """Edge of the point read-out cube, metres (paper cm are real cm; else paper units)."""
+    g = sc.grid
+    return float(g.extent) * 0.01 if g.extent_unit == "cm" else paper_to_m(sc, g.extent)
+
+
+def grid_resolution(sc: DictConfig, scale: DictConfig) -> int:
+    """Grid points per edge at this scale (the paper's resolution x the scale's factor)."""
+    return max(4, int(round(sc.grid.resolution * scale.grid_resolution_factor)))
+
+
+def n_views(scale: DictConfig, sc: DictConfig) -> int:
+    """Views rendered: the scale's count, capped by the cameras the scenario defines."""
+    return min(int(scale.views), len(sc.cameras.elevations_deg))
