@@ -17,6 +17,22 @@ stage: all
 seed: 0
 device: cpu          # cpu | cuda | auto
 
+# Data generation (stage=generate).
+generate:
+  engine: genesis          # genesis | analytic (physics-free stand-in, for fast tests only)
+  settle_frames: 5         # frames the matter settles, shapes still, before frame 0
+  max_retries: 2           # an episode failing the checks is re-simulated with 2x the substeps
+  strict: false            # true: an episode still failing after the retries aborts the run
+  speed_factor: 1.0        # x every action speed (stiff case: 2.0)
+  substep_multiplier: 1.0  # x substeps per frame (stiff case: 0.5 = twice the time step)
+  train_fraction: 0.8      # interpolate trajectories for training; the rest are test
+  val_fraction: 0.15       # share of training trajectories held out for validation
+  checks:
+    max_speed_m_s: 8.0     # exploding steps fling particles at 100+ m/s; free fall here < 4
+    wall_tolerance: 0.02   # share of particles pressed against the simulation box
+    escape_tolerance: 0.02 # share outside the scene bounds at the end
+    leak_tolerance: 0.03   # share inside a container's walls
+
 paths:
   # Datasets and trained stages are cached here under keys derived from their configs,
   # so a multirun over model settings never regenerates data.

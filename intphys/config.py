@@ -61,10 +61,26 @@ def validate(cfg: DictConfig) -> None:
     _positive_int(cfg, "seed", minimum=0)
     validate_scale(cfg.scale)
     validate_scenario(cfg.scenario)
+    validate_generate(cfg.generate)
+
+
+ENGINES = ("genesis", "analytic")
+
+
+def validate_generate(g: DictConfig) -> None:
+    _one_of(g, "engine", ENGINES)
+    _positive_int(g, "settle_frames", minimum=0)
+    _positive_int(g, "max_retries", minimum=0)
+    _positive_float(g, "speed_factor")
+    _positive_float(g, "substep_multiplier")
+    _require(0 < g.train_fraction <= 1, "generate.train_fraction", g.train_fraction, "a number in (0, 1]")
+    _require(0 <= g.val_fraction < 1, "generate.val_fraction", g.val_fraction, "a number in [0, 1)")
+    for k in ("max_speed_m_s", "wall_tolerance", "escape_tolerance", "leak_tolerance"):
+        _positive_float(g.checks, k)
 
 
 def validate_scale(scale: DictConfig) -> None:
-    for key in ("trajectories_per_setting", "frames", "views", "resolution"):
+    for key in ("trajectories_per_setting", "frames", "views", "resolution", "shape_points"):
         _positive_int(scale, key)
     _require(scale.frames >= 3, "scale.frames", scale.frames, "an integer >= 3 (velocities need history)")
     for key in ("particle_count_factor", "substep_factor", "grid_resolution_factor"):

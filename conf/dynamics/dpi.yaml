@@ -1,1 +1,57 @@
+# The paper's dynamics model (supplement 2.2, 2.4): a DPI-Net style graph network learned
+# from inferred point clouds without correspondence. Structural sizes (one-hot length,
+# feature sizes) come from the scenario's materials; delta and d_min from the scenario
+# (paper units x unit_m); normalisation statistics from the training data.
 name: dpi
+n_history: 3                  # n_s: velocities per node (shape points carry theirs)
+
+network:
+  _target_: intphys.dynamics.network.EncodePropagateDecode
+  _partial_: true             # node_in / edge_in / out are filled in from the scene
+  hidden: 150                 # Q_e, Q_v: 3-layer MLPs, 150 hidden; P_e, P_v: 150 out
+  encoder_layers: 3
+  steps: 2                    # L propagation steps (DPI-Net: 2)
+  split_edge_linear: true     # exact speed-ups; benchmarks/bench_dynamics.py measures them
+  cache_edge_encoding: true
+
+graph:
+  delta_scale: 1.0            # x scenario.delta (the neighbour-threshold ablations)
+  max_neighbours: 32          # per receiver and edge kind (free->free, shape->free)
+  shape_spacing: 0.5          # thin shape surface points to one per (x delta) voxel
+  rigid_link_radius: 1.0      # x delta: rigid points chained closer than this are one body
+  feature_clip: 100.0         # bound on normalised velocities in and out
+
+loss:
+  chamfer_weight: 1.0
+  spacing: true               # the spacing loss (supplement 1.1): pairs closer than d_min
+  spacing_weight: 10.0
+  emd_weight: 0.0             # optional EMD term (exact, linear assignment)
+  position_weight: 0.0        # needs correspondence (ground-truth-particle baseline)
+
+data:
+  source: inferred            # inferred | particles (ground-truth-particle baseline)
+  observed_history: false     # free points start from observed velocities (needs particles)
+  horizon: 5                  # training rollout steps
+  val_horizon: 10
+  start_stride: 1             # spacing of rollout start frames
+  batch_size: 4
+  max_particles: null         # cap for source=particles
+  num_workers: 0
+
+optimizer:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 1.0e-4
+scheduler:
+  _target_: torch.optim.lr_scheduler.ReduceLROnPlateau
+  _partial_: true
+  factor: 0.2                 # LR x 0.2 ...
+  patience: 3                 # ... after 3 epochs without validation improvement
+
+# Epochs per scene (supplement 2.3); scales may shrink them.
+epochs:
+  fluid_pour: 20
+  fluid_cube_shake: 30
+  granular_push: 40
+max_time_s: null              # optional wall-clock cap on training (Lightning Timer)
+eval_horizon: null            # rollout length of the summary's test check (null: whole episode)

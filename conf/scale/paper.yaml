@@ -9,6 +9,7 @@ scale:
   resolution: 128
   particle_count_factor: 1.0
   substep_factor: 1.0
+  shape_points: 400               # points sampled on each known shape's surface
   grid_resolution_factor: 1.0
 device: auto
 perception: {}

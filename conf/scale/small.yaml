@@ -8,6 +8,7 @@ scale:
   resolution: 64
   particle_count_factor: 0.125
   substep_factor: 1.0
+  shape_points: 96               # points sampled on each known shape's surface
   grid_resolution_factor: 0.6
 perception: {}
 dynamics: {}

@@ -8,6 +8,7 @@ scale:
   resolution: 32
   particle_count_factor: 0.037037   # 1/27
   substep_factor: 1.0
+  shape_points: 48               # points sampled on each known shape's surface
   grid_resolution_factor: 0.5
 perception: {}
 dynamics: {}

@@ -9,6 +9,10 @@ cubes: true
 fluid:
   particle_size_m: 0.007
   viscosity: 0.005
+  rho: 1000.0
+  stiffness: 15000.0            # see fluid_pour.yaml
+  exponent: 7.0
+  cfl: 0.4
 cube:
   size: 0.2                     # paper units (4 cm); not given by the paper
   density_kg_m3: 500.0          # lighter than water: the cubes float

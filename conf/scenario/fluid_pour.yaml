@@ -11,6 +11,12 @@ cubes: false
 fluid:
   particle_size_m: 0.007        # at scale=paper; smaller scales coarsen it
   viscosity: 0.005
+  rho: 1000.0
+  # WCSPH equation of state. 15000 (Genesis: 50000) gives a sound speed of ~10 m/s, ~5x the
+  # fastest flow here, so density errors stay ~4 % while the CFL substep is 1.9x longer.
+  stiffness: 15000.0
+  exponent: 7.0
+  cfl: 0.4
 wall_m: 0.02                    # container wall thickness (1 cm leaked 3.9 % of SPH liquid)
 frame_dt: 0.0333333             # 30 frames per second
 # Table 2. Sizes in paper units (X, Y width/depth; Z height); water = particle count.

@@ -35,8 +35,8 @@ def generation_key(cfg: DictConfig) -> str:
     """Key of everything that determines the generated data (not model settings)."""
     s = cfg.scale
     gen_scale = {k: s[k] for k in ("trajectories_per_setting", "frames", "views", "resolution",
-                                    "particle_count_factor", "substep_factor")}
-    return config_key(cfg.scenario, gen_scale, cfg.seed, GENERATOR_VERSION)
+                                    "particle_count_factor", "substep_factor", "shape_points")}
+    return config_key(cfg.scenario, gen_scale, cfg.generate, cfg.seed, GENERATOR_VERSION)
 
 
 def dataset_root(cfg: DictConfig) -> Path:

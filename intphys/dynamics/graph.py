@@ -1,0 +1,156 @@
+"""Radius graphs over packed point sets, and connected components.
+
+Glossary: N free points (the matter the model predicts), S actuated-shape points
+(containers, pushers: states known), V = N + S graph nodes ordered [free, shape],
+E edges, B samples packed into one graph (``batch`` vectors give each point's sample).
+
+Edges point from a sender to a receiver. Receivers are free points only: shape states
+are known, so nothing needs to be predicted for them; they only send (momentum
+passing). Two edge kinds:
+
+- free -> free within ``radius`` (no self edges),
+- shape -> free within ``radius``.
+
+Each receiver keeps at most ``max_neighbours`` senders per kind (the nearest ones), so
+memory is bounded however dense a cloud gets. Everything is vectorised over points;
+the only Python loops run over samples of a batch and over row chunks of large sets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+# Receiver rows per distance block: bounds the (rows, senders) matrix for large clouds.
+_ROW_CHUNK = 2048
+
+
+@dataclass
+class Graph:
+    """Edges over V = n_free + n_shape nodes (free first). recv, send: (E,) int64."""
+
+    recv: torch.Tensor
+    send: torch.Tensor
+    n_free: int
+    n_shape: int
+
+    @property
+    def n_edges(self) -> int:
+        return int(self.recv.numel())
+
+    def avg_neighbours(self) -> float:
+        """Mean number of senders per free point (0 for an empty cloud)."""
+        return self.n_edges / self.n_free if self.n_free else 0.0
+
+
+def radius_neighbours(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float, max_neighbours: int,
+                      exclude_self: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pairs (i, j) with |recv_pos[i] - send_pos[j]| <= radius, at most ``max_neighbours``
+    nearest j per i.
+
+    recv_pos (R, 3), send_pos (Q, 3) of one sample. ``exclude_self`` drops i == j (the
+    same point set on both sides). Returns (recv index (E,), send index (E,)), sorted by i.
+    """
+    dev = recv_pos.device
+    empty = torch.zeros(0, dtype=torch.long, device=dev)
+    R, Q = len(recv_pos), len(send_pos)
+    if R == 0 or Q == 0 or max_neighbours <= 0:
+        return empty, empty
+    k = min(max_neighbours, Q)
+    out_r, out_s = [], []
+    for start in range(0, R, _ROW_CHUNK):
+        d = torch.cdist(recv_pos[start:start + _ROW_CHUNK], send_pos)
+        rows = torch.arange(start, start + len(d), device=dev)
+        if exclude_self:
+            # An infinite self distance is never within the radius nor among the k nearest.
+            d[torch.arange(len(d), device=dev), rows] = float("inf")
+        if k < Q:
+            # Cap: keep the k nearest senders of each receiver, then apply the radius.
+            dist, cols = d.topk(k, dim=1, largest=False)
+            keep = dist <= radius
+            r = rows[:, None].expand_as(cols)[keep]
+            s = cols[keep]
+        else:
+            ri, s = (d <= radius).nonzero(as_tuple=True)
+            r = rows[ri]
+        out_r.append(r)
+        out_s.append(s)
+    return torch.cat(out_r), torch.cat(out_s)
+
+
+def _sample_slices(batch: torch.Tensor, n_samples: int) -> list[tuple[int, int]]:
+    """(start, stop) of each sample in a packed, sample-sorted ``batch`` vector."""
+    counts = torch.bincount(batch, minlength=n_samples).tolist() if batch.numel() else [0] * n_samples
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+    return [(int(starts[b]), int(starts[b + 1])) for b in range(n_samples)]
+
+
+def build_graph(free_pos: torch.Tensor, free_batch: torch.Tensor, shape_pos: torch.Tensor,
+                shape_batch: torch.Tensor, radius: float, max_neighbours: int, n_samples: int) -> Graph:
+    """The dynamics graph of a packed batch.
+
+    free_pos (N, 3), free_batch (N,) sample of each free point (sorted); shape_pos (S, 3),
+    shape_batch (S,) likewise. Node v < N is free point v, node N + s is shape point s.
+    Each free point gets at most ``max_neighbours`` free senders and as many shape
+    senders, all within ``radius``.
+    """
+    N, S = len(free_pos), len(shape_pos)
+    recv, send = [], []
+    free_sl = _sample_slices(free_batch, n_samples)
+    shape_sl = _sample_slices(shape_batch, n_samples)
+    with torch.no_grad():  # indices only; no gradient flows through the graph structure
+        for (f0, f1), (s0, s1) in zip(free_sl, shape_sl):
+            if f1 == f0:
+                continue
+            r, s = radius_neighbours(free_pos[f0:f1], free_pos[f0:f1], radius, max_neighbours, exclude_self=True)
+            recv += [r + f0]
+            send += [s + f0]
+            if s1 > s0:
+                r, s = radius_neighbours(free_pos[f0:f1], shape_pos[s0:s1], radius, max_neighbours)
+                recv += [r + f0]
+                send += [s + N + s0]
+    dev = free_pos.device
+    cat = (lambda xs: torch.cat(xs) if xs else torch.zeros(0, dtype=torch.long, device=dev))
+    return Graph(recv=cat(recv), send=cat(send), n_free=N, n_shape=S)
+
+
+def connected_components(pos: torch.Tensor, batch: torch.Tensor, radius: float) -> torch.Tensor:
+    """Component label (N,) int64 of points linked by chains of pairs within ``radius``.
+
+    pos (N, 3), batch (N,): points of different samples are never linked. Labels are
+    0..C-1 over the whole batch. Used to split a rigid class into separate bodies.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components as cc
+
+    N = len(pos)
+    if N == 0:
+        return torch.zeros(0, dtype=torch.long, device=pos.device)
+    pos = pos.detach()
+    n_samples = int(batch.max()) + 1
+    rows, cols = [], []
+    for f0, f1 in _sample_slices(batch, n_samples):
+        r, s = radius_neighbours(pos[f0:f1], pos[f0:f1], radius, max_neighbours=N, exclude_self=False)
+        rows.append(r + f0)
+        cols.append(s + f0)
+    r = torch.cat(rows).cpu().numpy()
+    c = torch.cat(cols).cpu().numpy()
+    adj = coo_matrix((np.ones(len(r), dtype=np.int8), (r, c)), shape=(N, N))
+    _, labels = cc(adj, directed=False)
+    return torch.as_tensor(labels, dtype=torch.long, device=pos.device)
+
+
+def voxel_subsample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Indices (M',) of one point per occupied voxel of edge ``voxel`` in points (M, 3).
+
+    Deterministic (the first point of each voxel, in index order), so the same indices
+    applied to every frame of a moving shape keep its point correspondence.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) == 0 or voxel <= 0:
+        return np.arange(len(points))
+    cells = np.floor(points / voxel).astype(np.int64)
+    _, first = np.unique(cells, axis=0, return_index=True)
+    return np.sort(first)

@@ -1,0 +1,92 @@
+"""The multi-step rollout loss: Chamfer per material + spacing (+ optional EMD, position).
+
+Glossary: B samples, H rollout steps, N predicted free points (packed over samples),
+K_k target points at step k (packed), M materials present in the scene.
+
+    loss = sum_m chamfer_m + w_spacing * spacing + w_emd * sum_m emd_m + w_pos * position
+
+Every term is a mean over steps and samples. ``chamfer_m`` compares the predicted and
+target points of material m only (a term is skipped, and counted, when one side has no
+points of m: an inferred frame may miss a cube). ``spacing`` penalises predicted pairs
+closer than d_min within a sample (all materials together). ``position`` is the mean
+distance to corresponding targets; it exists only for data with correspondence (the
+ground-truth-particle baseline). Terms whose weight is 0 are not computed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+
+from intphys.eval.metrics import chamfer_distance, emd, spacing_loss
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Weights of the loss terms; spacing and EMD are switchable (0 = off)."""
+
+    chamfer: float = 1.0
+    spacing: float = 10.0
+    emd: float = 0.0
+    position: float = 0.0
+
+
+def _mean(xs: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
+    return torch.stack(xs).mean() if xs else like.new_zeros(())
+
+
+def rollout_loss(preds: Sequence[torch.Tensor], kind: torch.Tensor, batch: torch.Tensor,
+                 targets: Sequence[dict], n_samples: int, materials: Sequence[str], weights: LossWeights,
+                 d_min: float, correspondence: bool = False) -> dict[str, torch.Tensor]:
+    """Loss terms of one rollout.
+
+    preds: H tensors (N, 3); kind (N,) material index, batch (N,) sample index of the
+    predicted points; targets: H dicts with ``pos`` (K_k, 3), ``kind`` (K_k,), ``batch``
+    (K_k,). With ``correspondence`` the targets list the same points in the same order.
+    Returns ``loss`` plus each computed term (``chamfer``, ``chamfer_<material>``,
+    ``spacing``, ``emd``, ``position``) and ``skipped`` (count of one-sided terms).
+    """
+    like = preds[0] if len(preds) else kind.new_zeros((), dtype=torch.float32)
+    per_mat: dict[str, list] = {m: [] for m in materials}
+    per_emd: dict[str, list] = {m: [] for m in materials}
+    spacing, position = [], []
+    skipped = 0
+    for pred, tgt in zip(preds, targets):
+        for b in range(n_samples):
+            in_b = batch == b
+            t_in_b = tgt["batch"] == b
+            for mi, m in enumerate(materials):
+                p = pred[in_b & (kind == mi)]
+                q = tgt["pos"][t_in_b & (tgt["kind"] == mi)]
+                if len(p) == 0 or len(q) == 0:
+                    skipped += int(len(p) != len(q))
+                    continue
+                if weights.chamfer:
+                    per_mat[m].append(chamfer_distance(p, q))
+                if weights.emd:
+                    per_emd[m].append(emd(p, q))
+            if weights.spacing:
+                spacing.append(spacing_loss(pred[in_b], d_min))
+        if weights.position and correspondence:
+            position.append((pred - tgt["pos"]).norm(dim=-1).mean())
+    terms: dict[str, torch.Tensor] = {}
+    total = like.new_zeros(())
+    if weights.chamfer:
+        chamfers = {m: _mean(v, like) for m, v in per_mat.items()}
+        terms.update({f"chamfer_{m}": c for m, c in chamfers.items()})
+        terms["chamfer"] = sum(chamfers.values(), like.new_zeros(()))
+        total = total + weights.chamfer * terms["chamfer"]
+    if weights.spacing:
+        terms["spacing"] = _mean(spacing, like)
+        total = total + weights.spacing * terms["spacing"]
+    if weights.emd:
+        terms["emd"] = sum((_mean(v, like) for v in per_emd.values()), like.new_zeros(()))
+        total = total + weights.emd * terms["emd"]
+    if weights.position and correspondence:
+        terms["position"] = _mean(position, like)
+        total = total + weights.position * terms["position"]
+    terms["loss"] = total
+    terms["skipped"] = like.new_tensor(float(skipped))
+    return terms

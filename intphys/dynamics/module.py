@@ -1,0 +1,123 @@
+"""``DynamicsModule``: the thin LightningModule around the physics wrapper.
+
+Glossary: B samples, H rollout steps, N packed free points (batch layout in
+``intphys.data.pointclouds``).
+
+Each step rolls the simulator out over the batch's H frames from all-zero free-point
+history (or observed history for the ground-truth-particle baseline) and applies
+``rollout_loss``. It logs the loss terms, the average neighbour count and the points
+clamped into the bounds, and a figure of predicted vs. target points once per
+validation epoch. A NaN/Inf loss raises ``NonFiniteError`` naming the episodes and
+frames of the batch; ``batch_origin`` carries the same text for the gradient guard.
+The simulator's config is written into every checkpoint (``load_dynamics`` rebuilds it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import lightning as L
+import torch
+from hydra.utils import instantiate
+
+from intphys.dynamics.inference import SIMULATOR_KEY
+from intphys.dynamics.losses import LossWeights, rollout_loss
+from intphys.dynamics.physics import ParticleSimulator, StepInfo
+from intphys.training import NonFiniteError
+
+
+class DynamicsModule(L.LightningModule):
+    """Args: simulator; d_min (metres) for the spacing loss; loss: ``LossWeights`` fields;
+    optimizer / scheduler: configs with ``_target_`` (``_partial_``: parameters and the
+    optimizer are filled in here); observed_history: start free points from the batch's
+    observed velocities (needs correspondence); figure_steps: panels of the figure."""
+
+    def __init__(self, simulator: ParticleSimulator, d_min: float, loss: Mapping, optimizer: Mapping,
+                 scheduler: Mapping | None = None, observed_history: bool = False, figure_steps: int = 4):
+        super().__init__()
+        self.simulator = simulator
+        self.save_hyperparameters(ignore=["simulator"])
+        self.weights = LossWeights(**dict(loss))
+        self.d_min = float(d_min)
+        self.batch_origin = "origin unknown"
+        self._figure = None
+
+    # ---- rollout of a batch ------------------------------------------------------------
+
+    def forward(self, batch: dict) -> tuple[list[torch.Tensor], StepInfo]:
+        """Roll the batch out over its targets' horizon: H tensors (N, 3) and the StepInfo."""
+        sim = self.simulator
+        hist = batch["hist"] if self.hparams.observed_history else None
+        state = sim.init_state(batch["pos"], batch["kind"], batch["batch"], hist)
+        info = StepInfo()
+        preds = sim.rollout(state, batch["shape_seq"], batch["shape_batch"], batch["n_samples"],
+                            len(batch["targets"]), info)
+        return preds, info
+
+    def _step(self, batch: dict, stage: str) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        self.batch_origin = "; ".join(batch["origins"])
+        preds, info = self(batch)
+        terms = rollout_loss(preds, batch["kind"], batch["batch"], batch["targets"], batch["n_samples"],
+                             self.simulator.materials, self.weights, self.d_min, batch["correspondence"])
+        loss = terms["loss"]
+        if not torch.isfinite(loss):
+            raise NonFiniteError(f"non-finite {stage} loss {loss.item()} "
+                                 f"({ {k: float(v) for k, v in terms.items()} }) at epoch {self.current_epoch}: "
+                                 f"{self.batch_origin}")
+        B = batch["n_samples"]
+        self.log(f"{stage}/loss", loss, batch_size=B, prog_bar=True)
+        for name, value in terms.items():
+            if name != "loss":
+                self.log(f"{stage}/{name}", value, batch_size=B)
+        self.log(f"{stage}/avg_neighbours", info.avg_neighbours, batch_size=B)
+        self.log(f"{stage}/clamped", float(info.n_clamped), batch_size=B)
+        return loss, preds
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        return self._step(batch, "train")[0]
+
+    def validation_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        loss, preds = self._step(batch, "val")
+        if batch_idx == 0:
+            self._keep_figure(batch, preds)
+        return loss
+
+    def test_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        return self._step(batch, "test")[0]
+
+    # ---- figure --------------------------------------------------------------------------
+
+    def _keep_figure(self, batch: dict, preds: list[torch.Tensor]) -> None:
+        """Predicted vs. target points of the first sample at up to ``figure_steps`` steps."""
+        H = len(preds)
+        steps = sorted({round(i * (H - 1) / max(self.hparams.figure_steps - 1, 1))
+                        for i in range(min(self.hparams.figure_steps, H))})
+        first = batch["batch"] == 0
+        self._figure = ([preds[k][first].detach().cpu().numpy() for k in steps],
+                        [batch["targets"][k]["pos"][batch["targets"][k]["batch"] == 0].cpu().numpy() for k in steps],
+                        batch["origins"][0])
+
+    def on_validation_epoch_end(self) -> None:
+        experiment = getattr(self.logger, "experiment", None) if self.logger else None
+        if self._figure is None or not hasattr(experiment, "add_figure"):
+            return
+        from intphys.dynamics.figures import rollout_figure
+
+        preds, targets, origin = self._figure
+        experiment.add_figure("val/rollout", rollout_figure(preds, targets, origin), global_step=self.current_epoch)
+        self._figure = None
+
+    # ---- optimisation ------------------------------------------------------------------
+
+    def configure_optimizers(self):
+        opt_cfg = {k: v for k, v in dict(self.hparams.optimizer).items() if k != "_partial_"}
+        optimizer = instantiate(opt_cfg, params=self.parameters())
+        if not self.hparams.scheduler:
+            return optimizer
+        sch_cfg = {k: v for k, v in dict(self.hparams.scheduler).items() if k != "_partial_"}
+        scheduler = instantiate(sch_cfg, optimizer=optimizer)
+        return {"optimizer": optimizer,
+                "lr_scheduler": {"scheduler": scheduler, "monitor": "val/loss", "interval": "epoch"}}
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint[SIMULATOR_KEY] = self.simulator.config

@@ -1,0 +1,230 @@
+"""The physics wrapper: features from history, radius graph, normalisation, integration, rollout.
+
+Glossary: B samples packed in a batch, N free points (fluid, cube, grain points that the
+model predicts), S actuated-shape points (containers, pusher; their states are known),
+n_s history length (``n_history``), H rollout horizon, T_s = n_s + H shape frames,
+F_v / F_e node / edge feature sizes. Positions are metres, velocities are displacements
+per frame (metres/frame) divided by ``vel_scale``.
+
+Node types: one per free material present in the scene (``materials``, e.g. [fluid,
+rigid]) plus one for shape points: the one-hot is ``len(materials) + 1`` long, so a
+scene never carries a slot for matter it lacks.
+
+Node features (F_v = 3 n_s + types): the n_s most recent velocities and the type one-hot.
+- Shape points carry their true velocities. The most recent one is the move into the
+  frame being predicted (the shape is actuated: its next state is the action), so the
+  window for predicting frame t+1 is v_{t+2-n_s} .. v_{t+1}, with v_k = s_k - s_{k-1}.
+- Free points have no correspondence between inferred frames, so a rollout starts them
+  with all-zero history (momentum passing: motion reaches them through the shape edges).
+  **Choice:** during a rollout each predicted point keeps its *own predicted* history
+  (the displacements the model gave it), since the prediction does have correspondence.
+  Training rolls out the same way, so train and test see the same kind of history.
+  ``init_history`` lets a ground-truth-particle baseline start from observed velocities.
+
+Edge features (F_e = 4 + 2 types): relative position (receiver - sender) / delta, its
+length / delta, and both type one-hots. No absolute position enters anywhere, so
+shifting the whole scene shifts the prediction (translation equivariance).
+
+Integration: x_{t+1} = x_t + vel_scale * decoder output; for rigid materials the
+displacements of each body are projected on a rigid motion (``rigid.py``); positions
+are clamped into the scene bounds and the clamped count is reported. Normalised inputs
+and outputs are clipped to ``+-feature_clip`` so that extreme inputs (huge shape
+velocities) give a finite, bounded result.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import torch
+from hydra.utils import instantiate
+from torch import nn
+
+from intphys.dynamics.graph import build_graph, connected_components
+from intphys.dynamics.rigid import rigid_projection
+
+# Which free material a point class is made of; shape classes are absent (they are known).
+MATERIAL_OF_CLASS = {"fluid": "fluid", "cube": "rigid", "granular": "granular"}
+
+
+def class_materials(classes: Sequence[str], materials: Sequence[str]) -> list[int]:
+    """Type index per dataset class id: material index for free classes, -1 otherwise."""
+    out = []
+    for name in classes:
+        m = MATERIAL_OF_CLASS.get(name)
+        out.append(list(materials).index(m) if m in materials else -1)
+    return out
+
+
+@dataclass
+class FreeState:
+    """State of the free points of a packed batch during a rollout.
+
+    pos (N, 3) metres; hist (N, n_s, 3) normalised velocities, oldest first;
+    kind (N,) material index; batch (N,) sample index (sorted); body (N,) rigid-body
+    label (-1 for non-rigid points).
+    """
+
+    pos: torch.Tensor
+    hist: torch.Tensor
+    kind: torch.Tensor
+    batch: torch.Tensor
+    body: torch.Tensor
+
+
+@dataclass
+class StepInfo:
+    """What a step or rollout reports: edges, neighbours, points clamped into the bounds."""
+
+    n_edges: list[int] = field(default_factory=list)
+    n_free: list[int] = field(default_factory=list)
+    n_clamped: int = 0
+
+    @property
+    def avg_neighbours(self) -> float:
+        nodes = sum(self.n_free)
+        return sum(self.n_edges) / nodes if nodes else 0.0
+
+
+class ParticleSimulator(nn.Module):
+    """Learned simulator over free points pushed by known shapes.
+
+    Args:
+        classes: dataset class names (index = class id); maps class ids to materials.
+        materials: free materials present in the scene (sizes the type one-hot).
+        n_history: n_s, velocities per node.
+        radius: neighbour threshold delta, metres.
+        max_neighbours: cap on senders per receiver and edge kind.
+        network: config of the graph network (``_target_`` + kwargs); its input and
+            output sizes are filled in here from the scene.
+        vel_scale: metres per frame of one normalised velocity unit.
+        bounds: [[xmin, ymin, zmin], [xmax, ymax, zmax]] scene bounds, metres.
+        rigid_link_radius: points of a rigid material closer than this (chains) form
+            one body; default ``radius``.
+        shape_spacing: voxel size used to thin shape surface points, metres.
+        feature_clip: bound on normalised inputs and outputs.
+    The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
+    can rebuild the module; ``vel_scale``, ``radius`` and ``bounds`` are also buffers.
+    """
+
+    def __init__(self, classes: Sequence[str], materials: Sequence[str], n_history: int, radius: float,
+                 max_neighbours: int, network: Mapping, vel_scale: float, bounds: Sequence[Sequence[float]],
+                 rigid_link_radius: float | None = None, shape_spacing: float | None = None,
+                 feature_clip: float = 100.0):
+        super().__init__()
+        if n_history < 1:
+            raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
+        self.config = dict(classes=list(classes), materials=list(materials), n_history=int(n_history),
+                           radius=float(radius), max_neighbours=int(max_neighbours), network=dict(network),
+                           vel_scale=float(vel_scale), bounds=[list(map(float, b)) for b in bounds],
+                           rigid_link_radius=None if rigid_link_radius is None else float(rigid_link_radius),
+                           shape_spacing=None if shape_spacing is None else float(shape_spacing),
+                           feature_clip=float(feature_clip))
+        self.materials = list(materials)
+        self.n_history = int(n_history)
+        self.max_neighbours = int(max_neighbours)
+        self.n_types = len(self.materials) + 1
+        self.shape_type = len(self.materials)
+        self.rigid_type = self.materials.index("rigid") if "rigid" in self.materials else None
+        self.rigid_link_radius = float(rigid_link_radius or radius)
+        self.shape_spacing = float(shape_spacing) if shape_spacing else 0.5 * float(radius)
+        self.feature_clip = float(feature_clip)
+        self.node_in = 3 * self.n_history + self.n_types
+        self.edge_in = 4 + 2 * self.n_types
+        net_cfg = {k: v for k, v in dict(network).items() if k != "_partial_"}
+        self.network = instantiate(net_cfg, node_in=self.node_in, edge_in=self.edge_in, out=3)
+        self.register_buffer("vel_scale", torch.tensor(float(vel_scale)))
+        self.register_buffer("radius", torch.tensor(float(radius)))
+        self.register_buffer("bounds", torch.tensor(self.config["bounds"], dtype=torch.float32))
+        self.register_buffer("kind_of_class", torch.tensor(class_materials(classes, self.materials)))
+        self.register_buffer("_eye", torch.eye(self.n_types), persistent=False)
+
+    @classmethod
+    def from_config(cls, config: Mapping) -> "ParticleSimulator":
+        return cls(**copy.deepcopy(dict(config)))
+
+    # ---- state ---------------------------------------------------------------------
+
+    def init_state(self, pos: torch.Tensor, kind: torch.Tensor, batch: torch.Tensor,
+                   hist: torch.Tensor | None = None) -> FreeState:
+        """Rollout start: pos (N, 3), kind (N,) material index, batch (N,) sorted sample
+        index, hist (N, n_s, 3) metres/frame or None for all-zero history."""
+        N = len(pos)
+        if hist is None:
+            hist = pos.new_zeros(N, self.n_history, 3)
+        else:
+            hist = hist / self.vel_scale
+        body = torch.full((N,), -1, dtype=torch.long, device=pos.device)
+        if self.rigid_type is not None:
+            rigid = kind == self.rigid_type
+            if rigid.any():
+                body[rigid] = connected_components(pos[rigid], batch[rigid], self.rigid_link_radius)
+        return FreeState(pos=pos, hist=hist, kind=kind, batch=batch, body=body)
+
+    # ---- features --------------------------------------------------------------------
+
+    def node_features(self, hist: torch.Tensor, types: torch.Tensor) -> torch.Tensor:
+        """hist (V, n_s, 3) normalised velocities, types (V,) -> (V, F_v)."""
+        h = hist.clamp(-self.feature_clip, self.feature_clip).flatten(1)
+        return torch.cat([h, self._eye[types]], dim=1)
+
+    def edge_features(self, pos: torch.Tensor, types: torch.Tensor, recv: torch.Tensor,
+                      send: torch.Tensor) -> torch.Tensor:
+        """pos (V, 3), types (V,), recv/send (E,) -> (E, F_e): relative geometry + both types."""
+        rel = (pos[recv] - pos[send]) / self.radius
+        dist = (rel * rel).sum(-1, keepdim=True).add(1e-12).sqrt()
+        return torch.cat([rel, dist, self._eye[types[recv]], self._eye[types[send]]], dim=1)
+
+    # ---- one step --------------------------------------------------------------------
+
+    def step(self, state: FreeState, shape_window: torch.Tensor, shape_batch: torch.Tensor, n_samples: int,
+             info: StepInfo | None = None) -> FreeState:
+        """Advance one frame.
+
+        shape_window (n_s + 1, S, 3): shape points at frames t+1-n_s .. t+1 (the last is the
+        actuated next state); shape_batch (S,) sorted sample index. Returns the state at t+1.
+        """
+        N, S = len(state.pos), shape_window.shape[1]
+        if N == 0:
+            return state
+        shape_pos = shape_window[-2]
+        shape_hist = (shape_window[1:] - shape_window[:-1]).permute(1, 0, 2) / self.vel_scale   # (S, n_s, 3)
+        types = torch.cat([state.kind, state.kind.new_full((S,), self.shape_type)])
+        graph = build_graph(state.pos, state.batch, shape_pos, shape_batch, float(self.radius),
+                            self.max_neighbours, n_samples)
+        pos_all = torch.cat([state.pos, shape_pos])
+        x_v = self.node_features(torch.cat([state.hist, shape_hist]), types)
+        x_e = self.edge_features(pos_all, types, graph.recv, graph.send)
+        out = self.network(x_v, x_e, graph.recv, graph.send, n_out=N)
+        disp = out.clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
+        if self.rigid_type is not None:
+            rigid = state.body >= 0
+            if rigid.any():
+                disp = disp.clone()
+                disp[rigid] = rigid_projection(state.pos[rigid], disp[rigid], state.body[rigid])
+        moved = state.pos + disp
+        new_pos = torch.maximum(torch.minimum(moved, self.bounds[1]), self.bounds[0])
+        if info is not None:
+            info.n_edges.append(graph.n_edges)
+            info.n_free.append(N)
+            info.n_clamped += int((new_pos != moved).any(-1).sum())
+        new_vel = ((new_pos - state.pos) / self.vel_scale)[:, None]
+        return replace(state, pos=new_pos, hist=torch.cat([state.hist[:, 1:], new_vel], dim=1))
+
+    def rollout(self, state: FreeState, shape_seq: torch.Tensor, shape_batch: torch.Tensor, n_samples: int,
+                horizon: int, info: StepInfo | None = None) -> list[torch.Tensor]:
+        """Predict ``horizon`` frames.
+
+        shape_seq (n_s + horizon, S, 3): shape points at frames t0+1-n_s .. t0+horizon.
+        Returns a list of ``horizon`` position tensors (N, 3) for frames t0+1 .. t0+horizon.
+        """
+        if shape_seq.shape[0] < self.n_history + horizon:
+            raise ValueError(f"shape_seq has {shape_seq.shape[0]} frames; a rollout of {horizon} steps "
+                             f"needs n_history + horizon = {self.n_history + horizon}")
+        out = []
+        for k in range(horizon):
+            state = self.step(state, shape_seq[k:k + self.n_history + 1], shape_batch, n_samples, info)
+            out.append(state.pos)
+        return out

@@ -1,0 +1,220 @@
+"""``python run.py stage=dynamics``: train the graph dynamics model on inferred point clouds.
+
+Builds the data module, the simulator (sizes from the scene, statistics from the data)
+and the ``DynamicsModule`` from the config, trains with Lightning (TensorBoard,
+best/last checkpoints, resume from ``last.ckpt``), then rolls the best model out on the
+test split against the copy-last baseline. Outputs live under
+``<dataset>/dynamics/<key>/`` (key: the dynamics config, the scene's delta/d_min, the
+point-cloud source, the seed); a finished key is reused, not retrained.
+
+Summary: checkpoint, key, train_time_s, epochs, avg_neighbours, val_loss, vel_scale,
+test_chamfer / copy_last_chamfer (mean Chamfer over the rollout steps of the test
+episodes, against the clouds the model trains on), beats_copy_last, clamped.
+``baseline=copy_last`` trains nothing and returns a summary without a checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from intphys.config import ConfigError, d_min_m, delta_m
+from intphys.data.dataset import DatasetIndex, MissingStageOutput, write_json_atomic
+from intphys.data.keys import config_key
+from intphys.data.pointclouds import EpisodeClouds, PointCloudDataModule, velocity_scale
+from intphys.dynamics.inference import load_dynamics, rollout
+from intphys.dynamics.module import DynamicsModule
+from intphys.dynamics.physics import ParticleSimulator, StepInfo
+from intphys.eval.metrics import chamfer_distance
+from intphys.training import make_trainer, resume_checkpoint
+
+log = logging.getLogger("intphys.dynamics")
+STAGE = "dynamics"
+# Velocity-scale floor as a fraction of delta per frame, for scenes where no shape moves.
+VEL_SCALE_FLOOR = 1e-3
+
+
+def points_dir(cfg: DictConfig) -> Path:
+    """Folder of the inferred point clouds (the perception stage's output)."""
+    cmd = f"python run.py stage=points scenario={cfg.scenario.name} scale={cfg.scale.name}"
+    try:
+        from intphys.perception.stage import points_dir as perception_points_dir
+    except ImportError as e:
+        raise MissingStageOutput(f"no inferred point clouds (perception stage unavailable: {e}). "
+                                 f"Make them with: {cmd}") from e
+    path = Path(perception_points_dir(cfg))
+    if not path.is_dir():
+        raise MissingStageOutput(f"no inferred point clouds at {path}. Make them with: {cmd}")
+    return path
+
+
+def radius_m(cfg: DictConfig) -> float:
+    """Neighbour threshold delta of this run (the scene's, times the ablation's factor)."""
+    return delta_m(cfg.scenario) * float(cfg.dynamics.graph.delta_scale)
+
+
+def dynamics_key(cfg: DictConfig, source_key: str) -> str:
+    return config_key(cfg.dynamics, radius_m(cfg), d_min_m(cfg.scenario), source_key, cfg.seed)
+
+
+def epochs_for(cfg: DictConfig) -> int:
+    epochs = cfg.dynamics.epochs
+    if cfg.scenario.name not in epochs:
+        raise ConfigError(f"invalid config: dynamics.epochs has no entry for scenario {cfg.scenario.name!r}; "
+                          f"allowed: one of {list(epochs)} or add it")
+    return int(epochs[cfg.scenario.name])
+
+
+def build_datamodule(cfg: DictConfig, index: DatasetIndex, clouds_dir: Path | None) -> PointCloudDataModule:
+    d = cfg.dynamics.data
+    if d.observed_history and d.source != "particles":
+        raise ConfigError("invalid config: dynamics.data.observed_history=true needs "
+                          "dynamics.data.source=particles (inferred clouds have no correspondence)")
+    return PointCloudDataModule(
+        index=index, points_dir=clouds_dir, classes=index.classes, materials=index.materials,
+        n_history=cfg.dynamics.n_history, horizon=d.horizon, val_horizon=d.val_horizon,
+        batch_size=d.batch_size, shape_spacing=cfg.dynamics.graph.shape_spacing * radius_m(cfg),
+        source=d.source, start_stride=d.start_stride, max_particles=d.max_particles,
+        num_workers=d.num_workers, seed=cfg.seed)
+
+
+def normalisation_scale(index: DatasetIndex, dm: PointCloudDataModule, radius: float) -> float:
+    """Metres/frame per normalised velocity unit: the dataset metadata's value when it has
+    one (``stats.shape_velocity_rms_m_per_frame``), else computed from the training shapes."""
+    stats = index.meta.get("stats") or {}
+    value = stats.get("shape_velocity_rms_m_per_frame")
+    if isinstance(value, (int, float)) and np.isfinite(value) and value > 0:
+        return float(value)
+    return velocity_scale(dm.episodes("train"), floor=VEL_SCALE_FLOOR * radius)
+
+
+def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> ParticleSimulator:
+    d, g = cfg.dynamics, cfg.dynamics.graph
+    radius = radius_m(cfg)
+    return ParticleSimulator(
+        classes=index.classes, materials=index.materials, n_history=d.n_history, radius=radius,
+        max_neighbours=g.max_neighbours, network=OmegaConf.to_container(d.network, resolve=True),
+        vel_scale=vel_scale, bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
+        rigid_link_radius=g.rigid_link_radius * radius, shape_spacing=g.shape_spacing * radius,
+        feature_clip=g.feature_clip)
+
+
+def build_module(cfg: DictConfig, simulator: ParticleSimulator) -> DynamicsModule:
+    d = cfg.dynamics
+    lw = d.loss
+    loss = {"chamfer": float(lw.chamfer_weight), "spacing": float(lw.spacing_weight) if lw.spacing else 0.0,
+            "emd": float(lw.emd_weight), "position": float(lw.position_weight)}
+    return DynamicsModule(simulator, d_min=d_min_m(cfg.scenario), loss=loss,
+                          optimizer=OmegaConf.to_container(d.optimizer, resolve=True),
+                          scheduler=OmegaConf.to_container(d.scheduler, resolve=True) if d.scheduler else None,
+                          observed_history=bool(d.data.observed_history))
+
+
+def rollout_chamfer(predict: Callable, episodes: Sequence[EpisodeClouds], n_history: int,
+                    horizon: int | None = None, info: StepInfo | None = None) -> float:
+    """Mean Chamfer distance over the steps of rollouts from frame 0 of each episode.
+
+    ``predict(init_points, init_kind, shape_points, horizon) -> (H, N, 3)``; targets are the
+    episodes' own clouds (all free materials together). Frames with an empty side are skipped.
+    """
+    values = []
+    for ep in episodes:
+        H = ep.n_frames - 1 if horizon is None else min(int(horizon), ep.n_frames - 1)
+        pos, kind = ep.frames[0]
+        if len(pos) == 0 or H < 1:
+            continue
+        shapes = np.concatenate([np.repeat(ep.shapes[:1], max(n_history - 1, 0), axis=0), ep.shapes[:H + 1]])
+        pred = predict(pos, kind, shapes, H, info)
+        for k in range(H):
+            target = torch.as_tensor(ep.frames[k + 1][0])
+            if len(target):
+                values.append(float(chamfer_distance(pred[k], target)))
+    return float(np.mean(values)) if values else float("nan")
+
+
+def _model_predictor(model: ParticleSimulator) -> Callable:
+    # Episode clouds carry material indices; the public API takes dataset class ids.
+    class_of_kind = {int(k): c for c, k in enumerate(model.kind_of_class.tolist()) if k >= 0}
+
+    def predict(pos, kind, shapes, horizon, info):
+        cls = np.array([class_of_kind[int(k)] for k in kind], dtype=np.int64)
+        out, step_info = rollout(model, pos, cls, [shapes], horizon, return_info=True)
+        if info is not None:
+            info.n_edges += step_info.n_edges
+            info.n_free += step_info.n_free
+            info.n_clamped += step_info.n_clamped
+        return out
+
+    return predict
+
+
+def _copy_last(pos, kind, shapes, horizon, info):
+    from intphys.baselines.copy_last import rollout as copy_last_rollout
+
+    return copy_last_rollout(None, pos, kind, None, horizon)
+
+
+def run_dynamics(cfg: DictConfig) -> dict:
+    """Train (or reuse) the dynamics model of ``cfg``; return the summary (module docstring)."""
+    index = DatasetIndex.from_config(cfg)
+    if cfg.baseline.name == "copy_last":
+        return {"baseline": "copy_last", "checkpoint": None, "key": None, "train_time_s": 0.0}
+    source = cfg.dynamics.data.source
+    clouds_dir = points_dir(cfg) if source == "inferred" else None
+    key = dynamics_key(cfg, clouds_dir.name if clouds_dir else "particles")
+    out_dir = index.stage_dir(STAGE, key)
+    summary_path = out_dir / "summary.json"
+    fast = bool(cfg.trainer.fast_dev_run)
+    if summary_path.exists() and not fast:
+        log.info("dynamics %s already trained: %s", key, out_dir)
+        return json.loads(summary_path.read_text())
+
+    L.seed_everything(cfg.seed, workers=True)
+    dm = build_datamodule(cfg, index, clouds_dir)
+    dm.setup("fit")
+    vel_scale = normalisation_scale(index, dm, radius_m(cfg))
+    module = build_module(cfg, build_simulator(cfg, index, vel_scale))
+    extra = []
+    if cfg.dynamics.max_time_s:
+        from lightning.pytorch.callbacks import Timer
+        extra.append(Timer(duration={"seconds": float(cfg.dynamics.max_time_s)}, interval="step"))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=epochs_for(cfg), monitor="val/loss",
+                           extra_callbacks=extra)
+    t0 = time.perf_counter()
+    trainer.fit(module, datamodule=dm, ckpt_path=None if fast else resume_checkpoint(out_dir))
+    train_time = time.perf_counter() - t0
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
+    summary = {"key": key, "checkpoint": None, "train_time_s": train_time, "epochs": trainer.current_epoch,
+               "avg_neighbours": metrics.get("val/avg_neighbours", metrics.get("train/avg_neighbours")),
+               "val_loss": metrics.get("val/loss"), "vel_scale": vel_scale, "radius_m": radius_m(cfg),
+               "materials": index.materials, "source": source}
+    log.info("dynamics: %.1f s, average neighbours %.1f, val loss %s", train_time,
+             summary["avg_neighbours"] or 0.0, summary["val_loss"])
+    if fast:
+        return summary
+    best = trainer.checkpoint_callback.best_model_path or str(out_dir / "last.ckpt")
+    summary["checkpoint"] = best
+    summary.update(check_against_copy_last(load_dynamics(best), dm, cfg.dynamics.eval_horizon))
+    write_json_atomic(summary_path, summary)
+    log.info("dynamics test rollouts: Chamfer %.5f vs copy-last %.5f", summary["test_chamfer"],
+             summary["copy_last_chamfer"])
+    return summary
+
+
+def check_against_copy_last(model: ParticleSimulator, dm: PointCloudDataModule, horizon: int | None) -> dict:
+    """Rollout Chamfer of ``model`` and of copy-last on the test split (val when test is empty)."""
+    episodes = dm.episodes("test") or dm.val_episodes()
+    info = StepInfo()
+    ours = rollout_chamfer(_model_predictor(model), episodes, model.n_history, horizon, info)
+    copy = rollout_chamfer(_copy_last, episodes, model.n_history, horizon)
+    return {"test_chamfer": ours, "copy_last_chamfer": copy, "beats_copy_last": bool(ours < copy),
+            "test_avg_neighbours": info.avg_neighbours, "clamped": info.n_clamped}

@@ -1,0 +1,132 @@
+"""Volume rendering of a conditioned field along rays inside the scene box.
+
+Samples are stratified between the ray's entry and exit of the scene box (optional
+importance-sampled fine samples from the coarse weights, one network for both). The
+quadrature treats density as constant on each interval [t_i, t_i+1) (the last one ends
+where the ray leaves the box), so a uniform slab gives the exact transmittance
+exp(-sigma * length) when its faces fall on sample positions:
+
+    alpha_i = 1 - exp(-sigma_i * delta_i)         (computed as -expm1, exact for small x)
+    T_i     = exp(-sum_{j<i} sigma_j * delta_j)   (exclusive cumulative sum: no products)
+    w_i     = T_i * alpha_i,  acc = sum_i w_i,  rgb = sum_i w_i c_i + (1 - acc) * background
+
+Every term lies in [0, 1] for any density in [0, inf]; raw densities are cleaned first
+(NaN -> 0, negative -> 0, +inf and huge -> ``sigma_max``), and rays that miss the box
+have zero-length intervals, hence acc = 0 and the background colour.
+
+Glossary: B batch (frames), R rays, S samples per ray.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from intphys.perception.rays import ray_box
+from intphys.perception.views import SourceViews
+
+
+def clean_density(sigma: Tensor, sigma_max: float) -> Tensor:
+    """Any raw density -> finite values in [0, sigma_max]."""
+    return torch.nan_to_num(sigma, nan=0.0, posinf=sigma_max, neginf=0.0).clamp(0.0, sigma_max)
+
+
+def composite(sigma: Tensor, rgb: Tensor, t: Tensor, far: Tensor, background: Tensor,
+              sigma_max: float = 1e6) -> dict[str, Tensor]:
+    """Alpha-composite samples along rays.
+
+    sigma (B, R, S) per metre; rgb (B, R, S, 3); t (B, R, S) sorted sample distances;
+    far (B, R) exit distance; background (3,). Returns rgb (B, R, 3), acc (B, R),
+    depth (B, R) (expected hit distance given a hit; 0 for empty rays), weights (B, R, S).
+    """
+    sigma = clean_density(sigma, sigma_max)
+    rgb = torch.nan_to_num(rgb, nan=0.0).clamp(0.0, 1.0)
+    delta = torch.diff(t, dim=-1, append=torch.maximum(far, t[..., -1]).unsqueeze(-1)).clamp(min=0.0)
+    tau = sigma * delta                                            # optical depth per interval
+    alpha = -torch.expm1(-tau)
+    trans = torch.exp(-(torch.cumsum(tau, -1) - tau))              # exclusive cumulative sum
+    w = trans * alpha
+    acc = w.sum(-1)
+    out_rgb = (w.unsqueeze(-1) * rgb).sum(-2) + (1.0 - acc).unsqueeze(-1) * background
+    depth = (w * t).sum(-1) / acc.clamp(min=1e-6) * (acc > 1e-6)
+    return {"rgb": out_rgb, "acc": acc, "depth": depth, "weights": w}
+
+
+def sample_pdf(bins: Tensor, weights: Tensor, n: int, deterministic: bool) -> Tensor:
+    """Inverse-CDF samples: bins (..., S+1) edges, weights (..., S) -> (..., n) distances."""
+    pdf = (weights + 1e-5) / (weights + 1e-5).sum(-1, keepdim=True)
+    cdf = torch.cat([torch.zeros_like(pdf[..., :1]), torch.cumsum(pdf, -1)], -1)
+    shape = (*cdf.shape[:-1], n)
+    u = (torch.linspace(0, 1, n, device=cdf.device).expand(shape) if deterministic
+         else torch.rand(shape, device=cdf.device))
+    idx = torch.searchsorted(cdf.contiguous(), u.contiguous(), right=True).clamp(1, cdf.shape[-1] - 1)
+    c0, c1 = torch.gather(cdf, -1, idx - 1), torch.gather(cdf, -1, idx)
+    b0, b1 = torch.gather(bins, -1, idx - 1), torch.gather(bins, -1, idx)
+    frac = ((u - c0) / (c1 - c0).clamp(min=1e-8)).clamp(0, 1)
+    return b0 + frac * (b1 - b0)
+
+
+class VolumeRenderer(nn.Module):
+    """Renders rays through a ``ConditionedField`` conditioned on ``SourceViews``.
+
+    Args:
+        bounds: scene box ``[[x0, y0, z0], [x1, y1, z1]]`` (metres) sampled along each ray.
+        n_samples: stratified samples per ray (paper 64).
+        n_fine: extra importance samples per ray (0: none).
+        background: RGB in [0, 1] behind the field.
+        sigma_max: cap on densities (per metre), keeps products finite.
+        chunk_rays: rays per field call in ``render_chunked`` (inference).
+    """
+
+    def __init__(self, bounds, n_samples: int = 64, n_fine: int = 0, background=(1.0, 1.0, 1.0),
+                 sigma_max: float = 1e6, chunk_rays: int = 4096):
+        super().__init__()
+        b = torch.as_tensor(bounds, dtype=torch.float32)
+        self.register_buffer("lo", b[0])
+        self.register_buffer("hi", b[1])
+        self.register_buffer("background", torch.as_tensor(background, dtype=torch.float32))
+        self.n_samples, self.n_fine = int(n_samples), int(n_fine)
+        self.sigma_max, self.chunk_rays = float(sigma_max), int(chunk_rays)
+
+    def _query(self, field: nn.Module, views: SourceViews, o: Tensor, d: Tensor, t: Tensor):
+        B, R, S = t.shape
+        pts = (o.unsqueeze(-2) + t.unsqueeze(-1) * d.unsqueeze(-2)).reshape(B, R * S, 3)
+        dirs = d.unsqueeze(-2).expand(B, R, S, 3).reshape(B, R * S, 3)
+        sigma, rgb = field(pts, dirs, views)
+        return sigma.reshape(B, R, S), rgb.reshape(B, R, S, 3)
+
+    def forward(self, field: nn.Module, views: SourceViews, origins: Tensor, dirs: Tensor,
+                perturb: bool | None = None) -> dict[str, Tensor]:
+        """origins, dirs (B, R, 3) -> rgb (B, R, 3), acc (B, R), depth (B, R), weights (B, R, S').
+
+        ``perturb`` (default: ``self.training``) jitters samples inside their bins.
+        """
+        if origins.shape != dirs.shape or origins.dim() != 3 or origins.shape[-1] != 3:
+            raise ValueError(f"rays must be origins, dirs (B, R, 3); got {tuple(origins.shape)}, {tuple(dirs.shape)}")
+        perturb = self.training if perturb is None else perturb
+        near, far, _ = ray_box(origins, dirs, self.lo, self.hi)            # (B, R)
+        S = self.n_samples
+        u = (torch.arange(S, device=origins.device, dtype=origins.dtype) + 0.5) / S
+        u = u.expand(*near.shape, S)
+        if perturb:
+            u = u + (torch.rand_like(u) - 0.5) / S
+        t = near.unsqueeze(-1) + (far - near).unsqueeze(-1) * u            # (B, R, S)
+        sigma, rgb = self._query(field, views, origins, dirs, t)
+        out = composite(sigma, rgb, t, far, self.background, self.sigma_max)
+        if self.n_fine > 0:
+            edges = near.unsqueeze(-1) + (far - near).unsqueeze(-1) * torch.linspace(
+                0, 1, S + 1, device=origins.device, dtype=origins.dtype)
+            t_f = sample_pdf(edges, out["weights"].detach(), self.n_fine, deterministic=not perturb)
+            t_all, order = torch.sort(torch.cat([t, t_f.detach()], -1), -1)
+            s_f, c_f = self._query(field, views, origins, dirs, t_f.detach())
+            sigma_all = torch.gather(torch.cat([sigma, s_f], -1), -1, order)
+            rgb_all = torch.gather(torch.cat([rgb, c_f], -2), -2, order.unsqueeze(-1).expand(-1, -1, -1, 3))
+            out = composite(sigma_all, rgb_all, t_all, far, self.background, self.sigma_max)
+        return out
+
+    @torch.no_grad()
+    def render_chunked(self, field: nn.Module, views: SourceViews, origins: Tensor, dirs: Tensor) -> dict[str, Tensor]:
+        """Like ``forward`` without gradients, ``chunk_rays`` rays at a time; no weights returned."""
+        parts = [self.forward(field, views, o, d, perturb=False)
+                 for o, d in zip(origins.split(self.chunk_rays, 1), dirs.split(self.chunk_rays, 1))]
+        return {k: torch.cat([p[k] for p in parts], 1) for k in ("rgb", "acc", "depth")}

@@ -1,0 +1,117 @@
+"""Multi-view RGB, class masks and depth by ray casting (Open3D, CPU).
+
+Particles are drawn as small icospheres, objects as box meshes. Every class gets a
+distinct colour with Lambert shading, so the images carry the "colour segmentation"
+the paper assumes; the mask gives each pixel's class id (0 = background/table).
+Glossary: V views, H x W pixels, N particles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+
+# RGB per class name; unknown names fall back to grey.
+CLASS_COLOURS = {
+    "fluid": (40, 110, 230),
+    "cube": (220, 60, 50),
+    "granular": (215, 175, 90),
+    "source_container": (170, 170, 185),
+    "target_container": (100, 165, 105),
+    "container": (170, 170, 185),
+    "pusher": (70, 170, 70),
+}
+TABLE_COLOUR = np.array([125, 115, 105], dtype=np.float32)
+SKY_COLOUR = np.array([255, 255, 255], dtype=np.float32)
+LIGHT_DIR = np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])
+
+_ICO = o3d.geometry.TriangleMesh.create_icosahedron(radius=1.0)
+ICO_V = np.asarray(_ICO.vertices, dtype=np.float32)
+ICO_F = np.asarray(_ICO.triangles, dtype=np.int32)
+_BOX_V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float32)
+_BOX_F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                   [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]], dtype=np.int32)
+
+
+@dataclass
+class Mesh:
+    """Triangles of one class: vertices (Nv, 3) float32, faces (Nf, 3) int32."""
+
+    class_id: int
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+def spheres_mesh(centres: np.ndarray, radius: float, class_id: int) -> Mesh:
+    """One mesh of icospheres of ``radius`` at ``centres`` (N, 3)."""
+    n = len(centres)
+    v = (centres[:, None, :] + radius * ICO_V[None]).reshape(-1, 3)
+    f = (ICO_F[None] + (np.arange(n) * len(ICO_V))[:, None, None]).reshape(-1, 3)
+    return Mesh(class_id, v.astype(np.float32), f.astype(np.int32))
+
+
+def boxes_mesh(centres: np.ndarray, half_sizes: np.ndarray, rotation: np.ndarray, class_id: int) -> Mesh:
+    """Boxes given in world coordinates: centres (B, 3), half sizes (B, 3), one rotation (3, 3)."""
+    local = _BOX_V[None] * half_sizes[:, None, :]
+    v = (local @ rotation.T.astype(np.float32) + centres[:, None, :]).reshape(-1, 3)
+    f = (_BOX_F[None] + (np.arange(len(centres)) * 8)[:, None, None]).reshape(-1, 3)
+    return Mesh(class_id, v.astype(np.float32), f.astype(np.int32))
+
+
+def table_mesh(half_extent: float = 2.0) -> Mesh:
+    """The table top z = 0 as two triangles (class 0: not an object)."""
+    h = half_extent
+    v = np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]], dtype=np.float32)
+    return Mesh(0, v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32))
+
+
+class MultiViewRenderer:
+    """Renders RGB (V, H, W, 3) uint8, mask (V, H, W) uint8 and depth (V, H, W) float32.
+
+    Rays of the fixed cameras are computed once; each frame builds one BVH.
+    """
+
+    def __init__(self, K: np.ndarray, E: np.ndarray, width: int, height: int, class_names: list[str]):
+        self.K, self.E, self.W, self.H = K, E, width, height
+        rays = []
+        for k, e in zip(K, E):
+            rays.append(o3d.t.geometry.RaycastingScene.create_rays_pinhole(
+                intrinsic_matrix=o3d.core.Tensor(k), extrinsic_matrix=o3d.core.Tensor(e),
+                width_px=width, height_px=height).numpy())
+        self.rays = np.stack(rays).astype(np.float32)  # (V, H, W, 6)
+        self.colours = np.array([TABLE_COLOUR] + [CLASS_COLOURS.get(c, (150, 150, 150)) for c in class_names[1:]],
+                                dtype=np.float32)
+        self.table = table_mesh()
+
+    def render(self, meshes: list[Mesh]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        scene = o3d.t.geometry.RaycastingScene()
+        geom_class = []
+        for m in [self.table, *meshes]:
+            if len(m.faces) == 0:
+                continue
+            scene.add_triangles(o3d.core.Tensor(m.vertices), o3d.core.Tensor(m.faces.astype(np.uint32)))
+            geom_class.append(m.class_id)
+        geom_class = np.array(geom_class + [0], dtype=np.uint8)  # last entry: miss
+        hit = scene.cast_rays(o3d.core.Tensor(self.rays), nthreads=0)
+        t = hit["t_hit"].numpy()
+        gid = hit["geometry_ids"].numpy().astype(np.int64)
+        normals = hit["primitive_normals"].numpy()
+        miss = ~np.isfinite(t)
+        gid = np.where(miss, len(geom_class) - 1, gid)
+        mask = geom_class[gid]
+        is_table = (gid == 0) & ~miss
+        # Lambert shading with a two-sided normal (faces of icospheres/boxes point outwards).
+        d = self.rays[..., 3:]
+        n = normals * np.where((normals * d).sum(-1, keepdims=True) > 0, -1.0, 1.0)
+        shade = 0.45 + 0.55 * np.clip(n @ LIGHT_DIR, 0.0, 1.0)
+        base = self.colours[mask]
+        # A faint checker on the table gives the NeRF texture to triangulate against.
+        pts = self.rays[..., :3] + np.where(miss, 0, t)[..., None] * d
+        checker = ((np.floor(pts[..., 0] / 0.05) + np.floor(pts[..., 1] / 0.05)) % 2) * 18.0
+        base = np.where(is_table[..., None], base + checker[..., None], base)
+        rgb = np.where(miss[..., None], SKY_COLOUR, base * shade[..., None])
+        cam_z = np.einsum("vj,vhwj->vhw", self.E[:, 2, :3], pts) + self.E[:, None, None, 2, 3]
+        depth = np.where(miss, 0.0, cam_z).astype(np.float32)
+        return np.clip(rgb, 0, 255).astype(np.uint8), mask, depth
