@@ -16,3 +16,7 @@ test: setup
 
 bench: setup
 	$(PY) -m benchmarks.bench_generate $(ARGS)
+
+# Pictures in docs/ (each made by a command; see docs/simulation.md).
+docs-figures: setup
+	$(PY) -m intphys.render.figures

@@ -49,3 +49,13 @@ hydra:
   sweep:
     dir: multirun/${scenario.name}/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra:job.num}
+
+# Evaluation (stage=evaluate).
+eval:
+  horizon: null            # rollout steps; null = the whole episode from frame 0
+  splits: [test, extrapolate]
+  emd_points: 256          # EMD on equal-size sets: both sides FPS-thinned to min(this, |pred|, |true|)
+  max_episodes: null       # per split (null: all)
+  videos: true             # one rollout GIF per split (predicted vs true, camera 0)
+  stiff_cases: [long_horizon, fast_actions, dense_cloud, sparse_cloud]
+  fast_actions_trajectories: 1   # per setting, generated with generate.speed_factor=2

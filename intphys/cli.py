@@ -15,6 +15,7 @@ import hydra
 from omegaconf import DictConfig
 
 from intphys.config import ConfigError, validate
+from intphys.data.dataset import MissingStageOutput
 
 log = logging.getLogger("intphys")
 CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
@@ -49,9 +50,42 @@ def run(cfg: DictConfig) -> dict:
     results = {}
     for stage in stages:
         t0 = time.perf_counter()
+        log.info("stage %s", stage)
         results[stage] = run_stage(cfg, stage)
-        results[stage].setdefault("wall_time_s", time.perf_counter() - t0)
+        results[stage]["stage_time_s"] = time.perf_counter() - t0
+    if len(stages) > 1:
+        print(pipeline_summary(cfg, results))
     return results
+
+
+def _fmt(v, spec: str = ".4f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def pipeline_summary(cfg: DictConfig, r: dict) -> str:
+    """The short table ``python run.py`` ends with."""
+    ev = r.get("evaluate", {})
+    t = ev.get("timings", {})
+    lines = [f"\n== intphys: {cfg.scenario.name}, scale={cfg.scale.name} ==",
+             "stage        time (s)"]
+    for stage, res in r.items():
+        lines.append(f"{stage:<12} {res['stage_time_s']:8.1f}")
+    lines.append(f"total        {sum(x['stage_time_s'] for x in r.values()):8.1f}")
+    lines.append("\nrollout Chamfer (m)   learned    copy-last")
+    for split, v in ev.get("chamfer", {}).items():
+        lines.append(f"  {split:<18} {_fmt(v):>9}  {_fmt(ev['copy_last_chamfer'].get(split)):>9}"
+                     f"   {'beats copy-last' if ev['beats_copy_last'].get(split) else 'does NOT beat copy-last'}")
+    for split, v in ev.get("perception_chamfer", {}).items():
+        lines.append(f"perception Chamfer {split}: " + ", ".join(f"{k} {_fmt(x)}" for k, x in v.items()))
+    lines.append(f"dynamics {_fmt(t.get('dynamics_per_step_s'), '.4f')} s/step vs engine "
+                 f"{_fmt(t.get('engine_per_frame_s'), '.4f')} s/frame: speed-up "
+                 f"{_fmt(t.get('speedup_vs_engine'), '.1f')}x")
+    for row in ev.get("stability", []):
+        if "finite" in row:
+            lines.append(f"stiff case {row['case']:<13} finite={row['finite']} bounded={row['bounded']}")
+    if "report" in ev:
+        lines.append(f"report: {ev['report']}")
+    return "\n".join(lines)
 
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
@@ -61,6 +95,9 @@ def hydra_main(cfg: DictConfig) -> None:
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
+    except MissingStageOutput as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(3)
 
 
 def main() -> None:

@@ -30,28 +30,34 @@ def _require(ok: bool, key: str, value, allowed: str) -> None:
 
 def _positive_int(cfg: DictConfig, key: str, minimum: int = 1) -> None:
     value = _get(cfg, key)
-    _require(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, key, value,
+    _require(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, _path(cfg, key), value,
              f"an integer >= {minimum}")
 
 
 def _positive_float(cfg: DictConfig, key: str) -> None:
     value = _get(cfg, key)
     _require(isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
-             and math.isfinite(value), key, value, "a finite number > 0")
+             and math.isfinite(value), _path(cfg, key), value, "a finite number > 0")
+
+
+def _path(node: DictConfig, key: str) -> str:
+    """Full dotted name of ``key`` under ``node`` (e.g. 'scale.frames')."""
+    parent = node._get_full_key(None) if hasattr(node, "_get_full_key") else ""
+    return f"{parent}.{key}" if parent else key
 
 
 def _get(cfg: DictConfig, dotted: str):
     node = cfg
     for part in dotted.split("."):
         if not isinstance(node, DictConfig) or part not in node:
-            raise ConfigError(f"invalid config: missing key {dotted!r}")
+            raise ConfigError(f"invalid config: missing key {_path(cfg, dotted)!r}")
         node = node[part]
     return node
 
 
 def _one_of(cfg: DictConfig, key: str, allowed: Sequence[str]) -> None:
     value = _get(cfg, key)
-    _require(value in allowed, key, value, " | ".join(map(str, allowed)))
+    _require(value in allowed, _path(cfg, key), value, " | ".join(map(str, allowed)))
 
 
 def validate(cfg: DictConfig) -> None:

@@ -1,1 +1,70 @@
+# Image-conditional NeRF (pixelNeRF) and the point read-out. Values here are the
+# supplement's (scale=paper); conf/scale/{tiny,small}.yaml shrink them under `perception:`.
+# Sizes that come from the data or the scene are not written here: the field's input
+# width is the encoder's output, the scene box is scenario.bounds_m + the read-out grid,
+# the grid is scenario.grid x scale.grid_resolution_factor, the classes are the dataset's.
 name: pixelnerf
+
+encoder:
+  _target_: intphys.perception.encoder.PyramidEncoder
+  backbone: resnet34
+  n_layers: 4                  # maps before the first 4 pooling layers, upsampled, concatenated
+  weights: ${paths.encoder_weights}   # local ImageNet state_dict file, or null = random init
+
+field:
+  _target_: intphys.perception.field.ConditionedField
+  width: 512
+  n_blocks: 5
+  combine_layer: 0             # average pixel features over views before the trunk (see field.py)
+  n_freqs: 6
+  n_dir_freqs: 2
+  density_scale: 50.0          # sigma [1/m] = softplus(raw + bias) * scale
+  density_bias: -4.0
+
+renderer:
+  _target_: intphys.perception.renderer.VolumeRenderer
+  n_samples: 64                # per ray (paper)
+  n_fine: 0                    # optional importance samples, 0 = off
+  background: [1.0, 1.0, 1.0]
+  sigma_max: 1.0e6
+  chunk_rays: 4096
+
+module:
+  rgb_weight: 1.0
+  mask_weight: 0.1             # opacity vs. mask BCE: a sharp density field (module.py says why)
+
+optimizer:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 1.0e-4
+
+scheduler:
+  _target_: torch.optim.lr_scheduler.ReduceLROnPlateau
+  _partial_: true
+  mode: min
+  factor: 0.2                  # lr x 0.2 ...
+  patience: 3                  # ... after 3 epochs without validation improvement
+
+data:
+  frames_per_batch: 32         # ray batch 1024 x 32 = rays_per_frame x frames_per_batch
+  rays_per_frame: 1024
+  n_source: 5                  # source views per training item (of V); the read-out uses all
+  fg_fraction: 0.5
+  train_frames_per_epoch: null # null = every training frame once per epoch
+  val_frames: 64
+  val_rays: 1024
+  frame_stride: 1
+  preload: false
+  num_workers: 4
+
+train:
+  max_epochs: 30
+  max_steps: -1
+
+# Point read-out (stage=points). Not part of the perception cache key.
+readout:
+  threshold: 0.99              # occupancy = 1 - exp(-sigma * voxel) > threshold
+  carve: true                  # query the field only where the masks of all views allow
+  dilate_px: 1
+  block: 65536                 # points per field call
+  frames_per_encode: 8

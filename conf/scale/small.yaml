@@ -10,5 +10,25 @@ scale:
   substep_factor: 1.0
   shape_points: 96               # points sampled on each known shape's surface
   grid_resolution_factor: 0.6
-perception: {}
+perception:
+  field:
+    width: 128
+    n_blocks: 3
+  renderer:
+    n_samples: 32
+  optimizer:
+    lr: 5.0e-4                  # a 3-minute run: 5x the paper's rate
+  data:
+    frames_per_batch: 4
+    rays_per_frame: 512
+    train_frames_per_epoch: 128
+    val_frames: 16
+    val_rays: 512
+    preload: true
+    num_workers: 0
+  train:
+    max_epochs: 6
+    max_steps: -1
+  readout:
+    frames_per_encode: 16
 dynamics: {}

@@ -11,4 +11,11 @@ scale:
   shape_points: 48               # points sampled on each known shape's surface
   grid_resolution_factor: 0.5
 perception: {}
-dynamics: {}
+dynamics:
+  data:
+    horizon: 3
+    val_horizon: 6
+  optimizer:
+    lr: 1.0e-3                      # few epochs: a larger step than the paper's 1e-4
+  epochs: {fluid_pour: 3, fluid_cube_shake: 3, granular_push: 3}
+  eval_horizon: 8

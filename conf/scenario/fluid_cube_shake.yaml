@@ -44,7 +44,7 @@ d_min: 0.08
 bounds_m: [[-0.25, -0.45, 0.0], [0.65, 0.45, 0.4]]
 cameras:
   target_m: [0.195, 0.0, 0.05]
-  radius_m: 1.1
+  radius_m: 0.9
   elevations_deg: [25, 50, 25, 50, 25, 75]
   azimuths_deg: [0, 60, 120, 180, 240, 300]
   fov_deg: 50

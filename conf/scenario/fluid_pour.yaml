@@ -32,7 +32,7 @@ arm:
   x_cm: [-29.11, -12.66]
   y_cm: [42.0, 60.0]
   z_cm: [-7.78, 7.78]
-  offset_m: [0.06, 0.0, -0.10]
+  offset_m: [0.10, 0.0, 0.0]
   tilt_deg: [0.0, 115.0]        # tilt about the world y axis, towards +x
   tilt_speed_deg_s: [45.0, 110.0]
 # Point-cloud read-out grid (paper: 40^3 over a 55 cm cube at the table's centre).
@@ -40,14 +40,14 @@ grid:
   resolution: 40
   extent: 55
   extent_unit: cm
-  center_m: [-0.05, 0.0, 0.275]
+  center_m: [-0.03, 0.0, 0.275]
 fps_ratio: 0.05
 delta: 0.2                      # neighbour radius, paper units
 d_min: 0.08                     # spacing-loss threshold, paper units
 bounds_m: [[-0.45, -0.45, 0.0], [0.45, 0.45, 0.8]]   # simulation domain
 cameras:
-  target_m: [-0.05, 0.0, 0.22]
-  radius_m: 1.0
-  elevations_deg: [20, 45, 20, 45, 20, 70]
+  target_m: [-0.03, 0.0, 0.25]
+  radius_m: 0.85
+  elevations_deg: [25, 50, 25, 50, 25, 75]
   azimuths_deg: [0, 60, 120, 180, 240, 300]
   fov_deg: 50

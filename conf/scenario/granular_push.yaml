@@ -34,10 +34,10 @@ grid:
 fps_ratio: 0.10
 delta: 0.15
 d_min: 0.08
-bounds_m: [[-0.3, -0.3, 0.0], [0.3, 0.3, 0.25]]
+bounds_m: [[-0.35, -0.35, 0.0], [0.35, 0.35, 0.25]]
 cameras:
   target_m: [0.0, 0.0, 0.03]
-  radius_m: 0.75
+  radius_m: 0.6
   elevations_deg: [30, 55, 30, 55, 30, 80]
   azimuths_deg: [0, 60, 120, 180, 240, 300]
   fov_deg: 50

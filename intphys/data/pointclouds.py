@@ -117,8 +117,10 @@ class RolloutWindows(Dataset):
     def __init__(self, episodes: Sequence[EpisodeClouds], n_history: int, horizon: int, start_stride: int = 1):
         self.episodes = list(episodes)
         self.n_history, self.horizon = int(n_history), int(horizon)
+        # A window whose start cloud is empty has nothing to predict.
         self.items = [(e, t0) for e, ep in enumerate(self.episodes)
-                      for t0 in range(0, ep.n_frames - self.horizon, max(1, int(start_stride)))]
+                      for t0 in range(0, ep.n_frames - self.horizon, max(1, int(start_stride)))
+                      if len(ep.frames[t0][0])]
 
     def __len__(self) -> int:
         return len(self.items)
@@ -253,8 +255,9 @@ class PointCloudDataModule(L.LightningDataModule):
     def _loader(self, episodes, horizon: int, shuffle: bool) -> DataLoader:
         ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride)
         if len(ds) == 0:
-            raise CorruptEpisodeError(f"episodes too short for a {horizon}-step rollout "
-                                      f"(frames: {[e.n_frames for e in episodes]})")
+            raise CorruptEpisodeError(f"no {horizon}-step rollout windows with points at their start "
+                                      f"(frames: {[e.n_frames for e in episodes]}; "
+                                      f"points per episode: {[sum(len(p) for p, _ in e.frames) for e in episodes]})")
         g = torch.Generator().manual_seed(self.seed)
         return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate_rollouts,
                           num_workers=self.num_workers, generator=g if shuffle else None)

@@ -73,8 +73,10 @@ class DynamicsModule(L.LightningModule):
         self.log(f"{stage}/clamped", float(info.n_clamped), batch_size=B)
         return loss, preds
 
-    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
-        return self._step(batch, "train")[0]
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor | None:
+        loss = self._step(batch, "train")[0]
+        # No term could be formed (every target frame empty): skip the batch, nothing to learn.
+        return loss if loss.requires_grad else None
 
     def validation_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         loss, preds = self._step(batch, "val")

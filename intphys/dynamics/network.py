@@ -19,6 +19,12 @@ Two exact speed-ups, each switchable so the benchmark can measure what it buys:
   they are computed once per forward pass instead of once per propagation step.
 
 Both settings compute the same function with the same parameters (tested).
+
+``encoder_final_relu=False`` ends Q_v and Q_e with a linear layer (ReLU only between
+layers). Then W_e z_e is linear in the last hidden layer of Q_e, and with the split the
+two matrices are folded into one (W_e W_3, computed once per forward): one H x H product
+per edge less. It is a different architecture (DPI-Net's encoders end with a ReLU), so
+it is a switch of its own.
 """
 
 from __future__ import annotations
@@ -71,18 +77,30 @@ class EncodePropagateDecode(nn.Module):
     """
 
     def __init__(self, node_in: int, edge_in: int, out: int, hidden: int = 150, steps: int = 2,
-                 encoder_layers: int = 3, split_edge_linear: bool = True, cache_edge_encoding: bool = True):
+                 encoder_layers: int = 3, split_edge_linear: bool = True, cache_edge_encoding: bool = True,
+                 encoder_final_relu: bool = True):
         super().__init__()
         if steps < 1:
             raise ValueError(f"steps={steps}; allowed: an integer >= 1")
         self.steps = steps
         self.split_edge_linear = split_edge_linear
         self.cache_edge_encoding = cache_edge_encoding
-        self.node_encoder = mlp(node_in, hidden, hidden, encoder_layers, final_relu=True)   # Q_v
-        self.edge_encoder = mlp(edge_in, hidden, hidden, encoder_layers, final_relu=True)   # Q_e
+        self.fold = split_edge_linear and not encoder_final_relu
+        self.node_encoder = mlp(node_in, hidden, hidden, encoder_layers, final_relu=encoder_final_relu)  # Q_v
+        self.edge_encoder = mlp(edge_in, hidden, hidden, encoder_layers, final_relu=encoder_final_relu)  # Q_e
         self.edge_propagator = Propagator(3, hidden)                                        # P_e
         self.node_propagator = Propagator(3, hidden)                                        # P_v
         self.decoder = mlp(hidden, hidden, out, 2, final_relu=False)
+
+    def _edge_const(self, x_e: torch.Tensor, z_e: torch.Tensor | None) -> torch.Tensor:
+        """W_e z_e + b of P_e: (E, H). Folded through Q_e's last (linear) layer when possible."""
+        P_e = self.edge_propagator
+        if not self.fold:
+            return P_e.part(0, z_e) + P_e.linear.bias
+        last = self.edge_encoder[-1]
+        w_e = P_e.linear.weight[:, :P_e.hidden]
+        a = self.edge_encoder[:-1](x_e)                     # last hidden layer of Q_e
+        return a @ (w_e @ last.weight).T + (w_e @ last.bias + P_e.linear.bias)
 
     def forward(self, x_v: torch.Tensor, x_e: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
                 n_out: int | None = None) -> torch.Tensor:
@@ -93,21 +111,21 @@ class EncodePropagateDecode(nn.Module):
         h = z_v
         P_e, P_v = self.edge_propagator, self.node_propagator
         if self.cache_edge_encoding:
-            z_e = self.edge_encoder(x_e)
+            z_e = None if self.fold else self.edge_encoder(x_e)
             if self.split_edge_linear:
-                edge_const = P_e.part(0, z_e) + P_e.linear.bias   # (E, H), fixed for all L steps
+                edge_const = self._edge_const(x_e, z_e)   # (E, H), fixed for all L steps
         node_const = P_v.part(0, z_v) + P_v.linear.bias if self.split_edge_linear else None
         for _ in range(self.steps):
             if not self.cache_edge_encoding:
                 z_e = self.edge_encoder(x_e)
                 if self.split_edge_linear:
-                    edge_const = P_e.part(0, z_e) + P_e.linear.bias
+                    edge_const = self._edge_const(x_e, z_e)
             if self.split_edge_linear:
                 # Per-node products, gathered per edge: V*H^2 instead of E*H^2 multiply-adds.
                 m = torch.relu(edge_const + P_e.part(1, h)[recv] + P_e.part(2, h)[send])
             else:
                 m = P_e(z_e, h[recv], h[send])
-            agg = h.new_zeros(V, h.shape[1]).index_add_(0, recv, m)
+            agg = m.new_zeros(V, m.shape[1]).index_add_(0, recv, m)
             if self.split_edge_linear:
                 h = torch.relu(node_const + P_v.part(1, h) + P_v.part(2, agg)) + h
             else:

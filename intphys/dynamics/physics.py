@@ -135,6 +135,7 @@ class ParticleSimulator(nn.Module):
         self.edge_in = 4 + 2 * self.n_types
         net_cfg = {k: v for k, v in dict(network).items() if k != "_partial_"}
         self.network = instantiate(net_cfg, node_in=self.node_in, edge_in=self.edge_in, out=3)
+        self.bf16 = False   # runtime switch (not saved): bfloat16 network for fast inference
         self.register_buffer("vel_scale", torch.tensor(float(vel_scale)))
         self.register_buffer("radius", torch.tensor(float(radius)))
         self.register_buffer("bounds", torch.tensor(self.config["bounds"], dtype=torch.float32))
@@ -186,18 +187,26 @@ class ParticleSimulator(nn.Module):
         shape_window (n_s + 1, S, 3): shape points at frames t+1-n_s .. t+1 (the last is the
         actuated next state); shape_batch (S,) sorted sample index. Returns the state at t+1.
         """
-        N, S = len(state.pos), shape_window.shape[1]
+        N = len(state.pos)
         if N == 0:
             return state
-        shape_pos = shape_window[-2]
-        shape_hist = (shape_window[1:] - shape_window[:-1]).permute(1, 0, 2) / self.vel_scale   # (S, n_s, 3)
-        types = torch.cat([state.kind, state.kind.new_full((S,), self.shape_type)])
-        graph = build_graph(state.pos, state.batch, shape_pos, shape_batch, float(self.radius),
+        graph = build_graph(state.pos, state.batch, shape_window[-2], shape_batch, float(self.radius),
                             self.max_neighbours, n_samples)
-        pos_all = torch.cat([state.pos, shape_pos])
+        # Shape points out of every free point's reach send nothing: leaving them out of
+        # the network changes no output and saves their encoding and propagation.
+        send, used = self._keep_sending_shapes(graph.send, N, shape_window.shape[1])
+        window = shape_window[:, used]
+        shape_hist = (window[1:] - window[:-1]).permute(1, 0, 2) / self.vel_scale   # (S', n_s, 3)
+        types = torch.cat([state.kind, state.kind.new_full((len(used),), self.shape_type)])
+        pos_all = torch.cat([state.pos, window[-2]])
         x_v = self.node_features(torch.cat([state.hist, shape_hist]), types)
-        x_e = self.edge_features(pos_all, types, graph.recv, graph.send)
-        out = self.network(x_v, x_e, graph.recv, graph.send, n_out=N)
+        x_e = self.edge_features(pos_all, types, graph.recv, send)
+        if self.bf16:
+            # bfloat16 matrix products (AMX / AVX-512 on recent CPUs); integration stays float32.
+            with torch.autocast(device_type=x_v.device.type, dtype=torch.bfloat16):
+                out = self.network(x_v, x_e, graph.recv, send, n_out=N).float()
+        else:
+            out = self.network(x_v, x_e, graph.recv, send, n_out=N)
         disp = out.clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
         if self.rigid_type is not None:
             rigid = state.body >= 0
@@ -212,6 +221,17 @@ class ParticleSimulator(nn.Module):
             info.n_clamped += int((new_pos != moved).any(-1).sum())
         new_vel = ((new_pos - state.pos) / self.vel_scale)[:, None]
         return replace(state, pos=new_pos, hist=torch.cat([state.hist[:, 1:], new_vel], dim=1))
+
+    @staticmethod
+    def _keep_sending_shapes(send: torch.Tensor, n_free: int, n_shape: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Indices of the shape points that send (S',) and ``send`` renumbered to them."""
+        is_shape = send >= n_free
+        used = torch.unique(send[is_shape]) - n_free
+        if n_shape == 0 or len(used) == n_shape:
+            return send, torch.arange(n_shape, device=send.device)
+        remap = send.new_full((n_shape,), -1)
+        remap[used] = torch.arange(len(used), device=send.device)
+        return torch.where(is_shape, n_free + remap[(send - n_free).clamp(min=0)], send), used
 
     def rollout(self, state: FreeState, shape_seq: torch.Tensor, shape_batch: torch.Tensor, n_samples: int,
                 horizon: int, info: StepInfo | None = None) -> list[torch.Tensor]:

@@ -87,12 +87,19 @@ def build_datamodule(cfg: DictConfig, index: DatasetIndex, clouds_dir: Path | No
 
 
 def normalisation_scale(index: DatasetIndex, dm: PointCloudDataModule, radius: float) -> float:
-    """Metres/frame per normalised velocity unit: the dataset metadata's value when it has
-    one (``stats.shape_velocity_rms_m_per_frame``), else computed from the training shapes."""
+    """Metres/frame per normalised velocity unit.
+
+    From the dataset metadata when it has the shapes' per-frame displacement statistics
+    (``stats.shape_displacement_mean/std``: RMS displacement magnitude), else computed
+    from the training episodes' moving shapes. Shapes, not particles: the simulator's
+    particles are ground truth that the model must not depend on.
+    """
     stats = index.meta.get("stats") or {}
-    value = stats.get("shape_velocity_rms_m_per_frame")
-    if isinstance(value, (int, float)) and np.isfinite(value) and value > 0:
-        return float(value)
+    mean, std = stats.get("shape_displacement_mean"), stats.get("shape_displacement_std")
+    if mean is not None and std is not None:
+        value = float(np.sqrt(np.sum(np.square(mean)) + np.sum(np.square(std))))
+        if np.isfinite(value) and value > VEL_SCALE_FLOOR * radius:
+            return value
     return velocity_scale(dm.episodes("train"), floor=VEL_SCALE_FLOOR * radius)
 
 

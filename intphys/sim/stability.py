@@ -21,7 +21,7 @@ class StabilityReport:
     finite: bool
     count_conserved: bool
     max_speed_m_s: float
-    at_box_walls: float        # max over frames of the share of particles within one particle size of the box
+    at_box_walls: float        # max over frames of the share of particles against the box, off the floor
     escaped: float             # share of particles outside the scene bounds at the last frame
     in_walls: float            # max over frames of the share of particles inside container walls
     ok: bool
@@ -47,9 +47,11 @@ def check_episode(positions: np.ndarray, dt: float, bounds: np.ndarray, particle
     speed = np.linalg.norm(np.diff(positions, axis=0), axis=-1) / dt if T > 1 else np.zeros((1, N))
     max_speed = float(speed.max())
     lo, hi = bounds
-    near = ((positions < lo + particle_size) | (positions > hi - particle_size))
-    near[..., 2] &= positions[..., 2] > lo[2] + particle_size  # the floor is no wall: resting on it is fine
-    at_walls = float(near.any(-1).mean(-1).max())
+    near = ((positions < lo + particle_size) | (positions > hi - particle_size)).any(-1)
+    # Spilled matter flows along the floor to the box: that is no explosion. Runaway
+    # particles are clamped to the box at every height.
+    near &= positions[..., 2] > lo[2] + 2 * particle_size
+    at_walls = float(near.mean(-1).max())
     outside = ((positions[-1] < lo) | (positions[-1] > hi)).any(-1).mean()
     in_walls = 0.0
     for boxes, poses in walls:
@@ -58,7 +60,8 @@ def check_episode(positions: np.ndarray, dt: float, bounds: np.ndarray, particle
             R_inv = _inverse_pose(poses[t])
             local = transform(positions[t], R_inv)
             for c, h in boxes:
-                inside |= (np.abs(local - c) < h - 0.25 * particle_size).all(-1)
+                # deeper than one particle size: resting SPH liquid sinks ~half a particle into walls
+                inside |= (np.abs(local - c) < h - particle_size).all(-1)
             in_walls = max(in_walls, float(inside.mean()))
     reasons = []
     if not conserved:

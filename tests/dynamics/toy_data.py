@@ -97,3 +97,26 @@ def write_toy_dataset(cfg: DictConfig, points_dir: Path, T: int | None = None, s
             "splits": names, "bounds_m": [list(map(float, b)) for b in cfg.scenario.bounds_m], "stats": {}}
     write_json_atomic(root / "dataset.json", meta)
     return root
+
+
+def pseudo_inferred_clouds(cfg: DictConfig, points_dir: Path, keep: float = 0.5, seed: int = 0) -> Path:
+    """Stand-in for the perception stage on any dataset of ``cfg`` (e.g. the lead's
+    synthetic one): per frame a random ``keep`` of the particles, jittered and shuffled,
+    plus a few points of each known shape labelled with its class (which the dynamics
+    data module must drop: shape points come from the episode)."""
+    from intphys.data.dataset import DatasetIndex
+    from intphys.data.episode import read_episode
+
+    index = DatasetIndex.from_config(cfg)
+    rng = np.random.default_rng(seed)
+    for split in ("train", "val", "test", "extrapolate"):
+        for path in index.episode_paths(split):
+            ep = read_episode(path, images=False)
+            clouds = inferred_clouds(ep, rng, keep=keep)
+            for t, (p, c) in enumerate(clouds):
+                extra = [(ep.shapes[n]["points"][t, :3], np.full(3, index.classes.index(n), np.uint8))
+                         for n in index.shapes if n in index.classes]
+                clouds[t] = (np.concatenate([p, *(e[0] for e in extra)]),
+                             np.concatenate([c, *(e[1] for e in extra)]))
+            write_point_clouds(Path(points_dir) / f"{path.stem}.h5", clouds, {"episode": path.stem})
+    return Path(points_dir)

@@ -1,0 +1,116 @@
+"""Time of one dynamics rollout step (graph build + features + network) on the CPU.
+
+    python -m benchmarks.bench_dynamics [--sizes 300 700 2000 5000] [--repeats 15] [--threads 2]
+
+A synthetic FluidPour-like scene: 80 % of the nodes are free points in a cube whose
+density gives about 25 neighbours within delta (the paper's 20-30), 20 % are shape points
+on a plate beneath it; the paper's network (hidden 150, 3-layer encoders, L = 2).
+Prints, per size, the median over ``--repeats`` runs of: the graph build alone; the
+whole step with both exact speed-ups (split edge linear + edge encoding once, "step");
+the whole step with each speed-up switched off (ratio to "step" in brackets); with
+encoders ending linear so W_e folds into Q_e ("linear_end", another architecture); and
+"step" with a bfloat16 network ("bf16"). Timings are inference (no gradient). Shared
+machines: the load average is printed with the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import torch
+
+from intphys.dynamics.graph import build_graph
+from intphys.dynamics.physics import ParticleSimulator
+
+DELTA = 0.04            # FluidPour: 0.2 paper units x 0.2 m
+TARGET_NEIGHBOURS = 25
+VARIANTS = {            # name: network switches
+    "default": {},
+    "no_split": {"split_edge_linear": False},
+    "no_cache": {"cache_edge_encoding": False},
+    "neither": {"split_edge_linear": False, "cache_edge_encoding": False},
+    "linear_end": {"encoder_final_relu": False},     # encoders end linear: W_e folds into Q_e
+}
+
+
+def make_scene(n_nodes: int, seed: int = 0):
+    """Free points (0.8 n, 3), shape window (n_s + 1, 0.2 n, 3) for ``n_nodes`` nodes."""
+    g = torch.Generator().manual_seed(seed)
+    n_free = int(0.8 * n_nodes)
+    n_shape = n_nodes - n_free
+    # Uniform density rho with rho * 4/3 pi delta^3 = target neighbours.
+    rho = TARGET_NEIGHBOURS / (4.0 / 3.0 * torch.pi * DELTA ** 3)
+    side = (n_free / rho) ** (1.0 / 3.0)
+    free = torch.rand(n_free, 3, generator=g) * side
+    plate = torch.rand(n_shape, 3, generator=g) * torch.tensor([side, side, 0.0]) - torch.tensor([0, 0, 0.01])
+    window = torch.stack([plate + 0.003 * k * torch.tensor([1.0, 0, 0]) for k in range(4)])
+    return free, window
+
+
+def make_simulator(switches: dict) -> ParticleSimulator:
+    torch.manual_seed(0)
+    net = {"_target_": "intphys.dynamics.network.EncodePropagateDecode", "hidden": 150, "steps": 2,
+           "encoder_layers": 3, **switches}
+    return ParticleSimulator(classes=["background", "fluid", "container"], materials=["fluid"], n_history=3,
+                             radius=DELTA, max_neighbours=32, network=net, vel_scale=0.005,
+                             bounds=[[-5.0, -5.0, -5.0], [5.0, 5.0, 5.0]]).eval()
+
+
+def median_time(fn, repeats: int) -> float:
+    fn()  # warm-up (allocator, lazy init)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+@torch.no_grad()
+def bench_size(n_nodes: int, repeats: int) -> dict:
+    free, window = make_scene(n_nodes)
+    N = len(free)
+    zeros = torch.zeros(N, dtype=torch.long)
+    sb = torch.zeros(window.shape[1], dtype=torch.long)
+    row = {"nodes": n_nodes}
+    for name, switches in VARIANTS.items():
+        sim = make_simulator(switches)
+        state = sim.init_state(free, zeros, zeros)
+        row[name] = median_time(lambda: sim.step(state, window, sb, 1), repeats)
+        if name == "default":
+            sim.bf16 = True
+            row["bf16"] = median_time(lambda: sim.step(state, window, sb, 1), repeats)
+    g = build_graph(free, zeros, window[-2], sb, DELTA, 32, 1)
+    row["graph"] = median_time(lambda: build_graph(free, zeros, window[-2], sb, DELTA, 32, 1), repeats)
+    row["edges"] = g.n_edges
+    row["avg_neighbours"] = g.avg_neighbours()
+    return row
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[300, 700, 2000, 5000])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    args = ap.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
+          f"load average {load:.2f}, median of {args.repeats}")
+    cols = ["no_split", "no_cache", "neither", "linear_end", "bf16"]
+    print("| nodes | edges | avg neighbours | graph (ms) | step (ms) | "
+          + " | ".join(f"{c} (ms, x step)" for c in cols) + " |")
+    print("|" + "---|" * (5 + len(cols)))
+    for n in args.sizes:
+        r = bench_size(n, args.repeats if n <= 2000 else max(3, args.repeats // 3))
+        cells = [f"{1e3 * r[c]:.2f} ({r[c] / r['default']:.2f}x)" for c in cols]
+        print(f"| {n} | {r['edges']} | {r['avg_neighbours']:.1f} | {1e3 * r['graph']:.2f} | "
+              f"{1e3 * r['default']:.2f} | " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,98 @@
+"""Data-generation speed: simulated frames/s, rendering ms/frame (all views) and bytes
+per episode, per scene and scale; median over several episodes.
+
+    python -m benchmarks.bench_generate [--scales tiny small] [--episodes 3] [--setting env4]
+
+Rendering is compared with a naive baseline measured in the same run: one ray-casting
+scene (BVH) built per view instead of one per frame for all views.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from intphys.compose import compose_config
+from intphys.config import n_views
+from intphys.data.episode import write_episode
+from intphys.render.cameras import camera_rig
+from intphys.render.raycast import MultiViewRenderer
+from intphys.sim.generate import assemble_episode, make_engine
+from intphys.sim.scenes import build_setting, sample_episode
+
+SCENES = ("fluid_pour", "fluid_cube_shake", "granular_push")
+
+
+def bench(scenario: str, scale: str, setting: str, episodes: int) -> dict:
+    tmp = Path(tempfile.mkdtemp())
+    cfg = compose_config([f"scenario={scenario}", f"scale={scale}"], tmp)
+    sc, sc_scale = cfg.scenario, cfg.scale
+    spec = build_setting(sc, sc_scale, setting)
+    engine = make_engine(cfg, spec)
+    res = int(sc_scale.resolution)
+    K, E = camera_rig(sc.cameras, n_views(sc_scale, sc), res)
+    renderer = MultiViewRenderer(K, E, res, res, list(sc.classes))
+    naive = [MultiViewRenderer(K[v:v + 1], E[v:v + 1], res, res, list(sc.classes)) for v in range(len(K))]
+    fps, render_ms, naive_ms, sizes = [], [], [], []
+    for i in range(episodes):
+        rng = np.random.default_rng(i)
+        ep = sample_episode(sc, spec, rng, int(sc_scale.frames))
+        sim = engine.run(ep, settle_frames=int(cfg.generate.settle_frames))
+        fps.append(sim.particles.shape[0] / sim.wall_time_s)
+        episode, rt = assemble_episode(cfg, spec, ep, sim, renderer, rng)
+        render_ms.append(1000 * rt / sim.particles.shape[0])
+        # Naive: same meshes, one BVH per view (re-render a few frames only).
+        t0 = time.perf_counter()
+        n = min(5, sim.particles.shape[0])
+        for t in range(n):
+            _, _ = naive_frame(cfg, spec, ep, sim, naive, t, rng)
+        naive_ms.append(1000 * (time.perf_counter() - t0) / n)
+        path = write_episode(tmp / f"e{i}.h5", episode)
+        sizes.append(path.stat().st_size)
+    return {"scene": scenario, "scale": scale, "setting": setting, "particles": spec.particles.n,
+            "substeps": spec.substeps, "build_s": engine.build_time_s, "frames_per_s": statistics.median(fps),
+            "render_ms": statistics.median(render_ms), "naive_render_ms": statistics.median(naive_ms),
+            "mb_per_episode": statistics.median(sizes) / 1e6, "views": len(K), "resolution": res}
+
+
+def naive_frame(cfg, spec, ep, sim, naive, t, rng):
+    """Render frame ``t`` with one renderer (one BVH) per view."""
+    from intphys.render.raycast import boxes_mesh, spheres_mesh
+    from intphys.sim.geometry import quat_to_matrix
+    from intphys.sim.scenes import shape_poses
+
+    T = sim.particles.shape[0]
+    meshes = [spheres_mesh(sim.particles[t], 0.6 * spec.particles.size, spec.particles.class_id)]
+    for s in spec.shapes:
+        pose = shape_poses(s, ep.q.get(s.name), T)[t]
+        R = quat_to_matrix(pose[3:])
+        meshes.append(boxes_mesh((s.boxes[:, 0] @ R.T + pose[:3]).astype(np.float32),
+                                 s.boxes[:, 1].astype(np.float32), R, s.class_id))
+    return [r.render(meshes) for r in naive], None
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scales", nargs="+", default=["tiny", "small"])
+    ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--episodes", type=int, default=3)
+    ap.add_argument("--setting", default="env4")
+    args = ap.parse_args(argv)
+    rows = [bench(s, k, args.setting, args.episodes) for k in args.scales for s in args.scenes]
+    print(f"\nmedian of {args.episodes} episodes per row, setting {args.setting}, {rows[0]['views']} views")
+    head = ("scene", "scale", "particles", "substeps", "build s", "sim frames/s", "render ms/frame",
+            "naive render ms", "speed-up", "MB/episode")
+    print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+    for r in rows:
+        print(f"| {r['scene']} | {r['scale']} ({r['resolution']}px) | {r['particles']} | {r['substeps']} | "
+              f"{r['build_s']:.1f} | {r['frames_per_s']:.2f} | {r['render_ms']:.1f} | {r['naive_render_ms']:.1f} | "
+              f"{r['naive_render_ms'] / r['render_ms']:.2f}x | {r['mb_per_episode']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,7 @@
+# @package _global_
+# Supplement 1.1: the dynamics model trained without the spacing loss.
+ablation:
+  name: no_spacing
+dynamics:
+  loss:
+    spacing: false

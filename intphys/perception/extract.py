@@ -1,0 +1,279 @@
+"""From a trained field to labelled point clouds: grid query, threshold, labels, FPS.
+
+Per frame:
+
+1. Grid: ``resolution``^3 cell centres of a cube of edge ``extent`` (metres) at ``centre``;
+   voxel size ``s = extent / resolution``.
+2. Carving (space carving with the masks): a grid point that projects onto a background
+   pixel of any view it falls inside is empty (masks dilated by ``dilate_px`` pixels so
+   sub-pixel misalignment never removes a true surface point); points seen by no view
+   are empty too. Only the survivors are sent to the field (``carve=True``), in blocks of
+   ``block`` points under ``torch.inference_mode()``. With ``carve=False`` the field is
+   evaluated on the whole grid and the same mask test is applied afterwards: the two
+   give identical clouds, carving only skips work.
+3. Occupancy from density: ``occ = 1 - exp(-sigma * s)`` — the opacity of one voxel of
+   the field's density sigma (per metre), i.e. the alpha the volume renderer would give a
+   sample interval of one voxel. Points with ``occ > threshold`` (paper 0.99, i.e.
+   ``sigma > -ln(0.01) / s``) are kept.
+4. Labels (colour segmentation via the masks): a kept point is *visible* in a view when
+   it lies inside that image and no other kept voxel lies between it and the camera
+   (marched through the occupancy grid). Its class is the majority of the mask classes
+   at its pixel over the views where it is visible (ties: the lower class id).
+   Interior points visible in no view take the label of the nearest labelled point.
+   Background (0) votes are ignored; points without any vote are dropped.
+5. Subsampling: farthest point sampling per class with ``fpsample.bucket_fps_kdline_sampling``
+   keeping ``max(1, round(ratio * n))`` of the n points of each class (start index 0, so
+   reruns give the same cloud).
+
+Glossary: G grid points, P carved points, K kept points, V views, H x W image size,
+M march steps.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+import fpsample
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.spatial import cKDTree
+from torch import Tensor, nn
+
+from intphys.perception.rays import camera_centres, inside_image, project
+from intphys.perception.views import SourceViews, encode_views
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Cubic read-out grid: ``resolution`` cells per edge over ``extent`` metres at ``centre``."""
+
+    centre: tuple[float, float, float]
+    extent: float
+    resolution: int
+
+    @property
+    def voxel(self) -> float:
+        return self.extent / self.resolution
+
+    @property
+    def origin(self) -> np.ndarray:
+        """Corner of the cube (the first cell's lower corner)."""
+        return np.asarray(self.centre, dtype=np.float64) - self.extent / 2
+
+    def points(self) -> Tensor:
+        """Cell centres (G, 3), G = resolution^3, index = (i * n + j) * n + k for (x_i, y_j, z_k)."""
+        n = self.resolution
+        axis = torch.arange(n, dtype=torch.float64) + 0.5
+        ii, jj, kk = torch.meshgrid(axis, axis, axis, indexing="ij")
+        ijk = torch.stack([ii, jj, kk], -1).reshape(-1, 3)
+        return (torch.from_numpy(self.origin) + ijk * self.voxel).float()
+
+    def contains(self, x: np.ndarray) -> np.ndarray:
+        """Bool (N,) for points (N, 3) inside the cube."""
+        lo = self.origin
+        return np.all((x >= lo) & (x < lo + self.extent), axis=-1)
+
+
+def occupancy_from_density(sigma: Tensor, voxel: float) -> Tensor:
+    """occ = 1 - exp(-sigma * voxel) for density sigma (per metre), computed as -expm1."""
+    return -torch.expm1(-sigma.clamp(min=0.0) * voxel)
+
+
+@dataclass
+class Projection:
+    """Grid points projected into the (fixed) cameras of one episode.
+
+    pix (V, G) flat pixel index (0 where outside), inside (V, G) bool.
+    """
+
+    pix: Tensor
+    inside: Tensor
+
+    @classmethod
+    def of(cls, points: Tensor, K: Tensor, E: Tensor, hw: tuple[int, int]) -> "Projection":
+        """points (G, 3), K (V, 3, 3), E (V, 4, 4)."""
+        H, W = hw
+        uv, z = project(points[None], K[None], E[None])
+        uv, z = uv[0], z[0]                                            # (V, G, 2), (V, G)
+        inside = inside_image(uv, z, H, W)
+        u = uv[..., 0].floor().long().clamp(0, W - 1)
+        v = uv[..., 1].floor().long().clamp(0, H - 1)
+        return cls(torch.where(inside, v * W + u, torch.zeros_like(u)), inside)
+
+
+def carve(proj: Projection, masks: Tensor, dilate_px: int) -> Tensor:
+    """Visual-hull test: masks (V, H, W) class ids -> (G,) bool, True where no view sees background."""
+    fg = (masks > 0).float().unsqueeze(1)
+    if dilate_px > 0:
+        fg = F.max_pool2d(fg, 2 * dilate_px + 1, stride=1, padding=dilate_px)
+    fg = fg[:, 0].flatten(1) > 0.5                                     # (V, H*W)
+    seen_fg = torch.gather(fg, 1, proj.pix)                            # (V, G)
+    return (seen_fg | ~proj.inside).all(0) & proj.inside.any(0)
+
+
+@torch.inference_mode()
+def query_density(field: nn.Module, views: SourceViews, points: Tensor, block: int) -> Tensor:
+    """Density (P,) of the field at points (P, 3) for one frame (views with B = 1), in blocks."""
+    dev = views.feats.device
+    out = [field.density(chunk[None].to(dev), views)[0].float().cpu() for chunk in points.split(block)]
+    return torch.cat(out) if out else points.new_zeros(0)
+
+
+def visibility(kept: Tensor, occ_grid: Tensor, grid: Grid, cams: Tensor, inside: Tensor,
+               step: float = 0.75, chunk: int = 4096) -> Tensor:
+    """Which views see each kept point unoccluded by other kept voxels.
+
+    kept (K,) flat grid indices; occ_grid (G,) bool; cams (V, 3) camera centres;
+    inside (V, K) bool. Returns visible (V, K) bool.
+    """
+    n = grid.resolution
+    pts = grid.points()[kept]                                          # (K, 3)
+    M = int(math.ceil(math.sqrt(3) * n / step))
+    s = (torch.arange(1, M + 1, dtype=torch.float32) * step * grid.voxel)   # (M,)
+    origin = torch.from_numpy(grid.origin).float()
+    occ3 = occ_grid.view(n, n, n)
+    out = torch.zeros(len(cams), len(kept), dtype=torch.bool)
+    for a in range(0, len(kept), chunk):
+        p, own = pts[a:a + chunk], kept[a:a + chunk]
+        u = cams[:, None, :] - p[None]                                  # (V, k, 3)
+        u = u / u.norm(dim=-1, keepdim=True)
+        q = p[None, :, None, :] + u[:, :, None, :] * s[:, None]         # (V, k, M, 3)
+        ijk = ((q - origin) / grid.voxel).floor().long()
+        in_grid = ((ijk >= 0) & (ijk < n)).all(-1)
+        ijk = ijk.clamp(0, n - 1)
+        flat = (ijk[..., 0] * n + ijk[..., 1]) * n + ijk[..., 2]
+        hit = occ3.view(-1)[flat] & in_grid & (flat != own[None, :, None])
+        out[:, a:a + chunk] = ~hit.any(-1)
+    return out & inside
+
+
+def vote_labels(classes_at: Tensor, visible: Tensor, points: np.ndarray, n_classes: int) -> Tensor:
+    """Majority class over visible views; nearest labelled point for the rest.
+
+    classes_at (V, K) mask class at each point's pixel; visible (V, K) bool; points (K, 3).
+    Returns labels (K,) long, 0 = no label (dropped).
+    """
+    votes = F.one_hot(classes_at.long(), n_classes) * visible.unsqueeze(-1)  # (V, K, C)
+    counts = votes.sum(0)
+    counts[:, 0] = 0                                                        # background never wins
+    labels = torch.where(counts.max(-1).values > 0, counts.argmax(-1), torch.zeros_like(counts[:, 0]))
+    unlabelled = labels == 0
+    if unlabelled.any() and (~unlabelled).any():
+        tree = cKDTree(points[~unlabelled.numpy()])
+        _, nn_idx = tree.query(points[unlabelled.numpy()], k=1)
+        labels[unlabelled] = labels[~unlabelled][torch.from_numpy(np.asarray(nn_idx))]
+    return labels
+
+
+def fps_count(n: int, ratio: float) -> int:
+    """Points FPS keeps of n: max(1, round(ratio * n)), at most n (0 for 0)."""
+    return 0 if n == 0 else min(n, max(1, int(round(ratio * n))))
+
+
+def farthest_point_subsample(points: np.ndarray, ratio: float) -> np.ndarray:
+    """Indices of ``fps_count(len(points), ratio)`` farthest points of points (n, 3)."""
+    n = len(points)
+    k = fps_count(n, ratio)
+    if k >= n:
+        return np.arange(n)
+    # KD-tree height: fpsample's advice (3 small, 5-7 medium, 9 large), and 2**h <= n.
+    log_n = int(math.floor(math.log2(n)))
+    h = min(log_n, max(3, min(9, log_n - 7)))
+    return np.sort(fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), k, h=h, start_idx=0))
+
+
+@dataclass
+class FrameCloud:
+    """One frame's read-out: points (K, 3), class_id (K,) uint8, and counters."""
+
+    points: np.ndarray
+    class_id: np.ndarray
+    stats: dict = field(default_factory=dict)
+
+
+@dataclass
+class PointExtractor:
+    """Grid -> labelled, subsampled cloud for frames of one camera rig.
+
+    Args:
+        grid: the read-out grid.
+        classes: class ids to produce (non-background classes of the scene).
+        n_classes: number of mask classes (background included).
+        fps_ratio: FPS keep ratio per class.
+        threshold: occupancy threshold (paper 0.99).
+        carve: query the field only on the mask-carved grid.
+        dilate_px: mask dilation for carving.
+        block: points per field call.
+        frames_per_encode: frames whose views are encoded in one encoder call.
+    """
+
+    grid: Grid
+    classes: tuple[int, ...]
+    n_classes: int
+    fps_ratio: float
+    threshold: float = 0.99
+    carve: bool = True
+    dilate_px: int = 1
+    block: int = 65536
+    frames_per_encode: int = 8
+
+    def __post_init__(self):
+        self.points = self.grid.points()
+
+    def frame(self, field_: nn.Module, views: SourceViews, masks: Tensor, proj: Projection, cams: Tensor) -> FrameCloud:
+        """One frame: views (B = 1, V source views = all views), masks (V, H, W) class ids."""
+        with torch.inference_mode():
+            hull = carve(proj, masks, self.dilate_px)                       # (G,)
+            if self.carve:
+                idx = hull.nonzero()[:, 0]
+                occ = occupancy_from_density(query_density(field_, views, self.points[idx], self.block),
+                                             self.grid.voxel)
+            else:
+                occ_all = occupancy_from_density(query_density(field_, views, self.points, self.block),
+                                                 self.grid.voxel)
+                idx = hull.nonzero()[:, 0]
+                occ = occ_all[idx]
+            kept = idx[occ > self.threshold]
+            stats = {"grid": int(len(self.points)), "carved": int(len(idx)), "occupied": int(len(kept))}
+            if len(kept) == 0:
+                return FrameCloud(np.zeros((0, 3), np.float32), np.zeros(0, np.uint8), {**stats, "kept": 0})
+            occ_grid = torch.zeros(len(self.points), dtype=torch.bool)
+            occ_grid[kept] = True
+            inside = proj.inside[:, kept]
+            vis = visibility(kept, occ_grid, self.grid, cams, inside)
+            classes_at = torch.gather(masks.flatten(1), 1, proj.pix[:, kept])   # (V, K)
+            pts = self.points[kept].numpy()
+            labels = vote_labels(classes_at, vis, pts, self.n_classes).numpy()
+        out_p, out_c = [], []
+        for c in self.classes:
+            sel = np.nonzero(labels == c)[0]
+            keep = sel[farthest_point_subsample(pts[sel], self.fps_ratio)]
+            out_p.append(pts[keep])
+            out_c.append(np.full(len(keep), c, np.uint8))
+        points = np.concatenate(out_p).astype(np.float32)
+        return FrameCloud(points, np.concatenate(out_c), {**stats, "kept": int(len(points))})
+
+    def episode(self, encoder: nn.Module, field_: nn.Module, images: np.ndarray, masks: np.ndarray,
+                K: np.ndarray, E: np.ndarray, device="cpu") -> list[FrameCloud]:
+        """All frames of one episode: images (T, V, H, W, 3) uint8, masks (T, V, H, W), K (V, 3, 3), E (V, 4, 4)."""
+        T, V, H, W = masks.shape
+        Kt, Et = torch.as_tensor(K, dtype=torch.float32), torch.as_tensor(E, dtype=torch.float32)
+        proj = Projection.of(self.points, Kt, Et, (H, W))
+        cams = camera_centres(Et)
+        out = []
+        with torch.inference_mode():
+            for a in range(0, T, self.frames_per_encode):
+                imgs = torch.from_numpy(images[a:a + self.frames_per_encode]).to(device)
+                b = imgs.shape[0]
+                imgs = imgs.permute(0, 1, 4, 2, 3).float() / 255.0                    # (b, V, 3, H, W)
+                allv = encode_views(encoder, imgs, Kt.to(device).expand(b, -1, -1, -1),
+                                    Et.to(device).expand(b, -1, -1, -1))
+                for i in range(b):
+                    views = SourceViews(allv.feats[i:i + 1], allv.K[i:i + 1], allv.E[i:i + 1], allv.image_hw)
+                    out.append(self.frame(field_, views, torch.from_numpy(masks[a + i]).long(), proj, cams))
+        return out

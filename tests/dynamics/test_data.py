@@ -1,0 +1,78 @@
+"""PointCloudDataModule: windows, packing, the particle switch, NaN reports, statistics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from intphys.data.dataset import DatasetIndex
+from intphys.data.episode import CorruptEpisodeError
+from intphys.data.points_io import read_point_clouds, write_point_clouds
+from intphys.dynamics import stage
+
+
+def datamodule(cfg, points, **over):
+    index = DatasetIndex.from_config(cfg)
+    dm = stage.build_datamodule(cfg, index, points)
+    for k, v in over.items():
+        setattr(dm, k, v)
+    dm.setup("fit")
+    return index, dm
+
+
+def test_windows_are_packed_and_complete(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_cube_shake"], T=12)
+    index, dm = datamodule(cfg, points)
+    batch = next(iter(dm.train_dataloader()))
+    n_s, H, B = cfg.dynamics.n_history, cfg.dynamics.data.horizon, cfg.dynamics.data.batch_size
+    assert batch["n_samples"] == B and len(batch["origins"]) == B
+    assert batch["pos"].shape[1] == 3 and batch["batch"].shape == batch["kind"].shape == batch["pos"].shape[:1]
+    assert (torch.diff(batch["batch"]) >= 0).all() and set(batch["batch"].tolist()) == set(range(B))
+    assert set(batch["kind"].tolist()) <= {0, 1}          # fluid, rigid: shape classes are dropped
+    assert batch["shape_seq"].shape[0] == n_s + H and batch["shape_seq"].shape[1] == len(batch["shape_batch"])
+    assert len(batch["targets"]) == H and not batch["correspondence"] and batch["hist"] is None
+    assert "episode train_" in batch["origins"][0] and "frames" in batch["origins"][0]
+    # Windows end where the episode does.
+    ds = dm.train_dataloader().dataset
+    assert len(ds) == 4 * (12 - H)
+
+
+def test_particle_source_has_correspondence_and_history(toy_dataset):
+    cfg, points = toy_dataset(["scenario=granular_push", "baseline=gt_particles"], T=12)
+    index, dm = datamodule(cfg, None)
+    ds = dm.train_dataloader().dataset
+    item = ds[3]                                   # t0 = 3: real history
+    assert item["correspondence"] and item["hist"].shape == (len(item["pos"]), cfg.dynamics.n_history, 3)
+    t1 = item["targets"][0][0]
+    assert t1.shape == item["pos"].shape
+    ep = dm.episodes("train")[0]
+    np.testing.assert_allclose(item["hist"][:, -1].numpy(), ep.frames[3][0] - ep.frames[2][0], atol=1e-6)
+
+
+def test_non_finite_cloud_is_reported_with_its_frame(toy_dataset, tmp_path):
+    cfg, points = toy_dataset(["scenario=fluid_pour"], T=10)
+    path = points / "train_0001.h5"
+    clouds, attrs = read_point_clouds(path)
+    clouds[6][0][2, 0] = np.nan
+    write_point_clouds(path, clouds, attrs)
+    with pytest.raises(CorruptEpisodeError, match=r"train_0001.*frame 6"):
+        datamodule(cfg, points)
+
+
+def test_missing_clouds_name_the_command(toy_dataset, monkeypatch):
+    cfg, _ = toy_dataset(["scenario=fluid_pour"], T=8)
+    import sys
+
+    monkeypatch.setitem(sys.modules, "intphys.perception.stage", None)   # perception not built
+    with pytest.raises(FileNotFoundError, match="stage=points scenario=fluid_pour scale=tiny"):
+        stage.points_dir(cfg)
+
+
+def test_velocity_scale_ignores_static_shapes(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_pour"], T=12)
+    index, dm = datamodule(cfg, points)
+    scale = stage.normalisation_scale(index, dm, stage.radius_m(cfg))
+    # The toy's first shape moves by diff(action) along x each frame; the second stands still.
+    steps = np.concatenate([np.diff(e.actions[:, 0]) for e in dm.episodes("train")])
+    assert scale == pytest.approx(float(np.sqrt((steps ** 2).mean())), rel=1e-4)

@@ -1,0 +1,86 @@
+"""Radius graphs against brute force; caps, batches, empty inputs; components; thinning."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from intphys.dynamics.graph import build_graph, connected_components, radius_neighbours, voxel_subsample
+
+
+def brute_pairs(a, b, r, exclude_self):
+    out = set()
+    for i in range(len(a)):
+        for j in range(len(b)):
+            if exclude_self and i == j:
+                continue
+            if torch.dist(a[i], b[j]) <= r:
+                out.add((i, j))
+    return out
+
+
+def test_radius_neighbours_matches_brute_force():
+    g = torch.Generator().manual_seed(0)
+    a, b = torch.rand(40, 3, generator=g), torch.rand(30, 3, generator=g)
+    r, s = radius_neighbours(a, b, 0.3, max_neighbours=100)
+    assert set(zip(r.tolist(), s.tolist())) == brute_pairs(a, b, 0.3, False)
+    r, s = radius_neighbours(a, a, 0.3, max_neighbours=100, exclude_self=True)
+    assert set(zip(r.tolist(), s.tolist())) == brute_pairs(a, a, 0.3, True)
+
+
+def test_cap_keeps_the_nearest_neighbours():
+    a = torch.rand(50, 3) * 0.1   # everyone within the radius of everyone
+    r, s = radius_neighbours(a, a, 1.0, max_neighbours=5, exclude_self=True)
+    counts = torch.bincount(r, minlength=50)
+    assert (counts == 5).all()
+    assert not (r == s).any()
+    d = torch.cdist(a, a)
+    d.fill_diagonal_(float("inf"))
+    kth = d.topk(5, dim=1, largest=False).values[:, -1]
+    assert (d[r, s] <= kth[r] + 1e-7).all()
+
+
+def test_empty_and_single_point():
+    e = torch.zeros(0, 3)
+    one = torch.zeros(1, 3)
+    assert radius_neighbours(e, one, 1.0, 4)[0].numel() == 0
+    assert radius_neighbours(one, e, 1.0, 4)[0].numel() == 0
+    assert radius_neighbours(one, one, 1.0, 4, exclude_self=True)[0].numel() == 0
+    g = build_graph(e, torch.zeros(0, dtype=torch.long), one, torch.zeros(1, dtype=torch.long), 1.0, 4, 1)
+    assert g.n_edges == 0 and g.avg_neighbours() == 0.0
+
+
+def test_all_points_at_one_spot():
+    a = torch.zeros(10, 3)
+    r, s = radius_neighbours(a, a, 0.1, max_neighbours=4, exclude_self=True)
+    assert len(r) == 40 and not (r == s).any()
+
+
+def test_build_graph_never_links_samples_and_orders_nodes():
+    free = torch.rand(20, 3) * 0.1
+    fb = torch.tensor([0] * 12 + [1] * 8)
+    shape = torch.rand(6, 3) * 0.1
+    sb = torch.tensor([0] * 2 + [1] * 4)
+    g = build_graph(free, fb, shape, sb, 1.0, 50, 2)
+    node_batch = torch.cat([fb, sb])
+    assert (node_batch[g.recv] == node_batch[g.send]).all()
+    assert (g.recv < 20).all()                                    # only free points receive
+    assert ((g.send >= 20) & (g.send < 26)).sum() == 12 * 2 + 8 * 4   # every shape point reaches its sample
+    assert g.n_edges == 12 * 11 + 8 * 7 + 12 * 2 + 8 * 4
+
+
+def test_connected_components_split_bodies_and_samples():
+    a = torch.tensor([[0.0, 0, 0], [0.05, 0, 0], [1.0, 0, 0], [1.05, 0, 0], [0.0, 0, 0]])
+    batch = torch.tensor([0, 0, 0, 0, 1])
+    labels = connected_components(a, batch, 0.1)
+    assert labels[0] == labels[1] and labels[2] == labels[3]
+    assert len({labels[0].item(), labels[2].item(), labels[4].item()}) == 3
+
+
+def test_voxel_subsample_is_deterministic_and_shift_invariant():
+    pts = np.random.default_rng(0).uniform(0, 1, (500, 3))
+    idx = voxel_subsample(pts, 0.25)
+    assert len(idx) <= 64 and (np.diff(idx) > 0).all()
+    np.testing.assert_array_equal(voxel_subsample(pts + np.array([0.3, -7.1, 2.0]), 0.25), idx)
+    cells = np.floor((pts[idx] - pts.min(0)) / 0.25)
+    assert len(np.unique(cells, axis=0)) == len(idx)

@@ -1,0 +1,135 @@
+"""The physics wrapper: symmetries, scene-sized features, rigid bodies, stability, extreme inputs."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from intphys.dynamics.inference import rollout
+from intphys.dynamics.rigid import rigid_projection
+from intphys.training import NonFiniteError
+
+from .conftest import small_simulator
+
+WIDE = [[-10.0, -10.0, -10.0], [10.0, 10.0, 10.0]]
+
+
+def scene(n=40, m=25, T=8, seed=0):
+    """Free points in a 0.2 m blob above a plate that moves along x. Shapes (T, m, 3)."""
+    g = torch.Generator().manual_seed(seed)
+    pts = torch.rand(n, 3, generator=g) * 0.2 + torch.tensor([0.0, 0.0, 0.3])
+    plate = torch.rand(m, 3, generator=g) * torch.tensor([0.3, 0.3, 0.0]) + torch.tensor([-0.05, -0.05, 0.28])
+    move = torch.linspace(0, 0.04, T)[:, None, None] * torch.tensor([1.0, 0.0, 0.0])
+    return pts, torch.ones(n, dtype=torch.long), plate[None] + move
+
+
+def test_translation_equivariance():
+    sim = small_simulator(bounds=WIDE).eval()
+    pts, cls, shapes = scene()
+    pred = rollout(sim, pts, cls, [shapes], horizon=5)
+    shift = torch.tensor([0.31, -0.27, 0.12])
+    pred_shifted = rollout(sim, pts + shift, cls, [shapes + shift], horizon=5)
+    torch.testing.assert_close(pred_shifted, pred + shift, rtol=0, atol=2e-5)
+    assert (pred - pts).abs().max() > 1e-4   # the test is not vacuous: points do move
+
+
+def test_permutation_invariance():
+    sim = small_simulator(bounds=WIDE).eval()
+    pts, cls, shapes = scene()
+    perm = torch.randperm(len(pts))
+    pred = rollout(sim, pts, cls, [shapes], horizon=4)
+    pred_p = rollout(sim, pts[perm], cls[perm], [shapes], horizon=4)
+    torch.testing.assert_close(pred_p, pred[:, perm], rtol=0, atol=2e-5)
+
+
+@pytest.mark.parametrize("materials,types,rigid", [(("fluid",), 2, False), (("fluid", "rigid"), 3, True),
+                                                   (("granular",), 2, False)])
+def test_features_sized_from_the_scene(materials, types, rigid):
+    sim = small_simulator(materials=materials, n_history=4)
+    assert sim.n_types == types
+    assert sim.node_in == 3 * 4 + types and sim.edge_in == 4 + 2 * types
+    assert (sim.rigid_type is not None) == rigid
+    assert sim.network.node_encoder[0].in_features == sim.node_in
+
+
+def test_gradients_reach_every_parameter_through_a_rollout():
+    sim = small_simulator(bounds=WIDE)
+    pts, _, shapes = scene(T=6)
+    state = sim.init_state(pts, torch.zeros(len(pts), dtype=torch.long), torch.zeros(len(pts), dtype=torch.long))
+    seq = shapes[:6]
+    preds = sim.rollout(state, torch.cat([seq[:1]] * 2 + [seq[:5]]), torch.zeros(seq.shape[1], dtype=torch.long),
+                        1, horizon=4)
+    sum(p.square().sum() for p in preds).backward()
+    for name, p in sim.named_parameters():
+        assert p.grad is not None and torch.isfinite(p.grad).all() and p.grad.abs().sum() > 0, name
+
+
+def test_rigid_projection_keeps_bodies_rigid():
+    g = torch.Generator().manual_seed(0)
+    pos = torch.rand(20, 3, generator=g)
+    body = torch.tensor([0] * 8 + [1] * 12)
+    disp = torch.randn(20, 3, generator=g) * 0.01
+    new = pos + rigid_projection(pos, disp, body)
+    for b in (0, 1):
+        m = body == b
+        torch.testing.assert_close(torch.cdist(new[m], new[m]), torch.cdist(pos[m], pos[m]), rtol=0, atol=1e-5)
+    # A pure translation passes through unchanged.
+    t = torch.tensor([0.01, -0.02, 0.005]).expand(20, 3)
+    torch.testing.assert_close(rigid_projection(pos, t, body), t, rtol=0, atol=1e-6)
+    # One point, and coincident points, stay finite.
+    assert torch.isfinite(rigid_projection(torch.zeros(3, 3), disp[:3], torch.zeros(3, dtype=torch.long))).all()
+
+
+def test_rigid_material_moves_as_bodies_in_a_rollout():
+    sim = small_simulator(materials=("fluid", "rigid"), bounds=WIDE).eval()
+    pts, _, shapes = scene(n=30)
+    cube = torch.rand(8, 3) * 0.04 + torch.tensor([0.05, 0.05, 0.35])
+    cls = torch.tensor([1] * 30 + [2] * 8)   # classes: background, fluid, cube, container
+    pred = rollout(sim, torch.cat([pts, cube]), cls, [shapes], horizon=4)
+    torch.testing.assert_close(torch.cdist(pred[-1, 30:], pred[-1, 30:]), torch.cdist(cube, cube), rtol=0, atol=1e-4)
+
+
+def test_long_rollout_stays_finite_and_inside_bounds():
+    bounds = [[-0.5, -0.5, 0.0], [0.5, 0.5, 0.8]]
+    sim = small_simulator(bounds=bounds).eval()
+    pts, cls, _ = scene(n=30)
+    T = 300
+    t = torch.arange(T + 1, dtype=torch.float32)[:, None, None]
+    plate = torch.rand(20, 3) * 0.2 + torch.tensor([0.0, 0.0, 0.25])
+    shapes = plate[None] + 0.3 * torch.sin(t / 7) * torch.tensor([1.0, 0.0, 0.0])   # fast back-and-forth
+    pred, info = rollout(sim, pts, cls, [shapes], horizon=T, return_info=True)
+    b = torch.tensor(bounds)
+    assert pred.shape == (T, 30, 3) and torch.isfinite(pred).all()
+    assert (pred >= b[0]).all() and (pred <= b[1]).all()
+    assert info.n_clamped >= 0
+
+
+def test_extreme_inputs_give_finite_results_or_clear_errors():
+    sim = small_simulator().eval()
+    pts, cls, shapes = scene(n=10)
+    # A single point.
+    assert torch.isfinite(rollout(sim, pts[:1], cls[:1], [shapes], horizon=3)).all()
+    # An empty cloud.
+    assert rollout(sim, torch.zeros(0, 3), torch.zeros(0, dtype=torch.long), [shapes], horizon=3).shape == (3, 0, 3)
+    # All points at one spot.
+    same = torch.full((10, 3), 0.3)
+    assert torch.isfinite(rollout(sim, same, cls, [shapes], horizon=3)).all()
+    # Far outside the training range: finite, clamped into the bounds and reported.
+    far, info = rollout(sim, pts + 1000.0, cls, [shapes + 1000.0], horizon=3, return_info=True)
+    assert torch.isfinite(far).all() and (far <= sim.bounds[1]).all() and info.n_clamped == 30
+    # Huge shape velocities: inputs are clipped, the result stays finite and bounded.
+    wild = shapes.clone()
+    wild[1::2] += 1e6
+    out = rollout(sim, pts, cls, [wild], horizon=6)
+    assert torch.isfinite(out).all() and (out.abs() <= 1.0 + 1e-6).all()
+    # No shapes at all.
+    assert torch.isfinite(rollout(sim, pts, cls, [], horizon=2)).all()
+    # Clear errors.
+    bad = pts.clone()
+    bad[3, 1] = float("nan")
+    with pytest.raises(NonFiniteError, match="initial points"):
+        rollout(sim, bad, cls, [shapes], horizon=2)
+    with pytest.raises(ValueError, match="not free materials"):
+        rollout(sim, pts, torch.full((10,), 2), [shapes], horizon=2)   # class 2 is the container
+    with pytest.raises(ValueError, match="frames"):
+        rollout(sim, pts, cls, [shapes[:2]], horizon=5)

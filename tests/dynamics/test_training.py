@@ -1,0 +1,105 @@
+"""The dynamics stage end to end: fast_dev_run, a short real run per scene, NaN reports,
+and (slow) learning that beats the copy-last prediction."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from intphys.baselines.copy_last import rollout as copy_last
+from intphys.data.dataset import DatasetIndex
+from intphys.data.episode import read_episode
+from intphys.data.synthetic import write_synthetic_dataset
+from intphys.dynamics import stage
+from intphys.dynamics.inference import load_dynamics, rollout
+from intphys.eval.metrics import chamfer_distance
+from intphys.training import NonFiniteError
+
+from .toy_data import pseudo_inferred_clouds
+
+SCENES = ["fluid_pour", "fluid_cube_shake", "granular_push"]
+
+
+@pytest.fixture
+def synthetic(make_cfg, tmp_path, monkeypatch):
+    """``synthetic(scene, overrides)`` -> cfg with the lead's analytic dataset and
+    pseudo-inferred clouds; ``stage.points_dir`` points at them."""
+
+    def _make(scene, overrides=()):
+        cfg = make_cfg([f"scenario={scene}", "stage=dynamics", *overrides])
+        write_synthetic_dataset(cfg)
+        points = pseudo_inferred_clouds(cfg, tmp_path / "points")
+        monkeypatch.setattr(stage, "points_dir", lambda _cfg: points)
+        return cfg
+
+    return _make
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_fast_dev_run(synthetic, scene):
+    cfg = synthetic(scene, ["debug=fast"])
+    summary = stage.run_dynamics(cfg)
+    assert summary["checkpoint"] is None and summary["avg_neighbours"] is not None
+    assert summary["materials"] == list(cfg.scenario.materials)
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_short_run_writes_checkpoint_events_and_reuses_them(synthetic, scene):
+    cfg = synthetic(scene, [f"dynamics.epochs.{scene}=1"])
+    summary = stage.run_dynamics(cfg)
+    ckpt = summary["checkpoint"]
+    assert ckpt and ckpt.endswith(".ckpt")
+    assert np.isfinite(summary["test_chamfer"]) and np.isfinite(summary["copy_last_chamfer"])
+    assert summary["avg_neighbours"] > 0
+    events = list(Path(cfg.logger.save_dir).rglob("events.out.*"))
+    assert events, "no tensorboard events written"
+    # The checkpoint is self-contained: the evaluation's API rolls an episode out from it.
+    model = load_dynamics(ckpt)
+    assert model.materials == list(cfg.scenario.materials)
+    assert float(model.vel_scale) == pytest.approx(summary["vel_scale"])
+    index = DatasetIndex.from_config(cfg)
+    ep = read_episode(index.episode_paths("test")[0], images=False)
+    free = np.isin(ep.class_id, [index.classes.index(c) for c in ("fluid", "cube", "granular") if c in index.classes])
+    shapes = [ep.shapes[n]["points"] for n in index.shapes]
+    pred = rollout(model, ep.positions[0, free], ep.class_id[free], shapes, horizon=ep.n_frames - 1, n_past=0)
+    assert pred.shape == (ep.n_frames - 1, int(free.sum()), 3) and torch.isfinite(pred).all()
+    # A second call reuses the finished key.
+    again = stage.run_dynamics(cfg)
+    assert again == json.loads(json.dumps(summary))
+
+
+def test_nan_loss_is_reported_with_episode_and_frames(synthetic, monkeypatch):
+    cfg = synthetic("fluid_pour", ["debug=fast"])
+    real_build = stage.build_simulator
+
+    def poisoned(*args, **kwargs):
+        sim = real_build(*args, **kwargs)
+        sim.network.decoder[-1].bias.data[0] = float("nan")
+        return sim
+
+    monkeypatch.setattr(stage, "build_simulator", poisoned)
+    with pytest.raises(NonFiniteError, match=r"episode \S+ frames \d+-\d+"):
+        stage.run_dynamics(cfg)
+
+
+def test_copy_last_baseline_trains_nothing(synthetic):
+    cfg = synthetic("granular_push", ["baseline=copy_last"])
+    assert stage.run_dynamics(cfg)["checkpoint"] is None
+    pts = torch.rand(5, 3)
+    out = copy_last(None, pts, None, None, horizon=3)
+    assert out.shape == (3, 5, 3) and torch.equal(out[2], pts)
+
+
+@pytest.mark.slow
+def test_learned_dynamics_beats_copy_last(toy_dataset, monkeypatch):
+    """Tiny toy data (a plate drags a blob): the trained model's test rollouts are closer
+    to the clouds than copying the last frame."""
+    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.epochs.fluid_pour=6",
+                               "dynamics.data.horizon=4"], T=16)
+    monkeypatch.setattr(stage, "points_dir", lambda _cfg: points)
+    summary = stage.run_dynamics(cfg)
+    assert summary["test_chamfer"] < 0.8 * summary["copy_last_chamfer"], summary

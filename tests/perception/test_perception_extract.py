@@ -1,0 +1,141 @@
+"""Point read-out on fields of known occupancy: spheres seen by a real camera rig."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+from torch import nn
+
+from intphys.perception.extract import (Grid, PointExtractor, farthest_point_subsample, fps_count,
+                                        occupancy_from_density)
+from intphys.perception.rays import camera_centres, pixel_grid, pixel_rays
+from intphys.perception.views import SourceViews
+from intphys.render.cameras import camera_rig
+
+CAMS = OmegaConf.create({"target_m": [0.0, 0.0, 0.1], "radius_m": 1.0, "elevations_deg": [20, 45, 20, 45, 20, 75],
+                         "azimuths_deg": [0, 60, 120, 180, 240, 300], "fov_deg": 40})
+RES = 64
+# (centre, radius, class id): class 2 sits beside class 1, 3 cm (2.4 voxels) apart.
+SPHERES = [((0.0, 0.0, 0.1), 0.08, 1), ((0.16, 0.0, 0.1), 0.05, 2)]
+
+
+class SphereField(nn.Module):
+    """Density ``sigma`` inside the spheres, 0 outside; ignores the views."""
+
+    def __init__(self, sigma=1e4, spheres=SPHERES):
+        super().__init__()
+        self.sigma, self.spheres = sigma, spheres
+
+    def density(self, x, views):
+        inside = torch.zeros(x.shape[:-1], dtype=torch.bool)
+        for c, r, _ in self.spheres:
+            inside |= (x - torch.tensor(c)).norm(dim=-1) < r
+        return inside.float() * self.sigma
+
+
+def rig():
+    K, E = camera_rig(CAMS, 6, RES)
+    return torch.tensor(K, dtype=torch.float32), torch.tensor(E, dtype=torch.float32)
+
+
+def sphere_masks(K, E, spheres=SPHERES):
+    """Masks (V, H, W): class of the nearest sphere each pixel's ray hits (ray casting)."""
+    o, d = pixel_rays(K, E, pixel_grid(RES, RES).expand(len(K), -1, -1))   # (V, HW, 3)
+    best = torch.full(o.shape[:-1], float("inf"))
+    cls = torch.zeros(o.shape[:-1], dtype=torch.long)
+    for c, r, k in spheres:
+        oc = o - torch.tensor(c)
+        b = (oc * d).sum(-1)
+        disc = b ** 2 - (oc ** 2).sum(-1) + r ** 2
+        t = -b - disc.clamp(min=0).sqrt()
+        hit = (disc > 0) & (t > 0) & (t < best)
+        best = torch.where(hit, t, best)
+        cls = torch.where(hit, torch.full_like(cls, k), cls)
+    return cls.view(len(K), RES, RES)
+
+
+def extractor(**kw):
+    args = dict(grid=Grid((0.05, 0.0, 0.1), 0.4, 32), classes=(1, 2), n_classes=3, fps_ratio=1.0)
+    return PointExtractor(**{**args, **kw})
+
+
+def run(ex, field):
+    from intphys.perception.extract import Projection
+
+    K, E = rig()
+    masks = sphere_masks(K, E)
+    views = SourceViews(torch.zeros(1, 6, 1, 1, 1), K[None], E[None], (RES, RES))
+    proj = Projection.of(ex.points, K, E, (RES, RES))
+    return ex.frame(field, views, masks, proj, camera_centres(E))
+
+
+def inside_counts(grid):
+    pts = grid.points()
+    return [int(((pts - torch.tensor(c)).norm(dim=-1) < r).sum()) for c, r, _ in SPHERES]
+
+
+def test_sphere_points_inside_labelled_and_complete():
+    ex = extractor()
+    out = run(ex, SphereField())
+    assert out.points.shape[1] == 3 and out.points.dtype == np.float32 and out.class_id.dtype == np.uint8
+    expected = inside_counts(ex.grid)
+    for (c, r, k), n in zip(SPHERES, expected):
+        sel = out.class_id == k
+        dist = np.linalg.norm(out.points[sel] - np.array(c), axis=-1)
+        assert (dist < r).all()                           # every point lies inside its sphere
+        assert sel.sum() == n                             # ... and none of the sphere is missing
+    # Carving skipped most of the grid without changing anything.
+    assert out.stats["carved"] < 0.2 * out.stats["grid"]
+
+
+def test_carving_changes_nothing_but_the_work():
+    a, b = run(extractor(carve=True), SphereField()), run(extractor(carve=False), SphereField())
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.class_id, b.class_id)
+
+
+def test_fps_keeps_the_requested_fraction_per_class():
+    ex = extractor(fps_ratio=0.1)
+    out = run(ex, SphereField())
+    for n, (_, _, k) in zip(inside_counts(ex.grid), SPHERES):
+        assert (out.class_id == k).sum() == round(0.1 * n)
+    pts = np.random.default_rng(0).random((5000, 3))
+    idx = farthest_point_subsample(pts, 0.05)
+    assert len(idx) == 250 == fps_count(5000, 0.05) and len(np.unique(idx)) == 250
+    # FPS spreads out: its minimum pairwise gap beats a random subset's.
+    gap = lambda p: np.sort(np.linalg.norm(p[:, None] - p[None], axis=-1), axis=1)[:, 1].min()  # noqa: E731
+    assert gap(pts[idx]) > gap(pts[np.random.default_rng(1).choice(5000, 250, replace=False)])
+    assert fps_count(0, 0.1) == 0 and fps_count(3, 0.1) == 1 and len(farthest_point_subsample(pts[:3], 0.1)) == 1
+
+
+def test_threshold_on_occupancy_of_one_voxel():
+    ex = extractor()
+    v = ex.grid.voxel
+    sigma_99 = -math.log(0.01) / v                        # occupancy exactly 0.99
+    assert occupancy_from_density(torch.tensor(sigma_99), v).item() == pytest.approx(0.99, abs=1e-6)
+    assert len(run(ex, SphereField(sigma=0.98 * sigma_99)).points) == 0
+    assert len(run(ex, SphereField(sigma=1.02 * sigma_99)).points) > 0
+
+
+def test_empty_field_gives_an_empty_cloud():
+    out = run(extractor(), SphereField(sigma=0.0))
+    assert out.points.shape == (0, 3) and out.class_id.shape == (0,) and out.stats["kept"] == 0
+
+
+def test_occluded_points_take_the_class_they_belong_to():
+    # A small sphere (class 2) right in front of a big one (class 1) along one camera's
+    # axis: in that view it covers the big one, but points of the big sphere keep class 1.
+    spheres = [((0.0, 0.0, 0.1), 0.08, 1), ((0.0, 0.0, 0.25), 0.05, 2)]
+    ex = extractor(grid=Grid((0.0, 0.0, 0.15), 0.4, 32))
+    K, E = rig()
+    from intphys.perception.extract import Projection
+
+    masks = sphere_masks(K, E, spheres)
+    views = SourceViews(torch.zeros(1, 6, 1, 1, 1), K[None], E[None], (RES, RES))
+    out = ex.frame(SphereField(spheres=spheres), views, masks, Projection.of(ex.points, K, E, (RES, RES)),
+                   camera_centres(E))
+    for c, r, k in spheres:
+        near = np.linalg.norm(out.points - np.array(c), axis=-1) < r
+        assert (out.class_id[near] == k).mean() > 0.97

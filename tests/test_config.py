@@ -1,0 +1,75 @@
+"""Config validation: bad values fail at start-up naming the key and what is allowed."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra.errors import MissingConfigException
+from omegaconf import open_dict
+
+from conftest import compose_cfg
+from intphys.config import ConfigError, d_min_m, delta_m, grid_extent_m, validate
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize("scenario", ["fluid_pour", "fluid_cube_shake", "granular_push"])
+@pytest.mark.parametrize("scale", ["tiny", "small", "paper"])
+def test_every_shipped_config_validates(scenario, scale):
+    validate(compose_cfg([f"scenario={scenario}", f"scale={scale}"]))
+
+
+def test_unknown_scenario_names_the_available_options():
+    with pytest.raises(MissingConfigException) as e:
+        compose_cfg(["scenario=lava_lamp"])
+    assert "scenario" in str(e.value) and "fluid_pour" in str(e.value)
+
+
+@pytest.mark.parametrize("key,value,expect", [
+    ("stage", "train", "stage='train'"),
+    ("device", "tpu", "device='tpu'"),
+    ("scale.trajectories_per_setting", -1, "scale.trajectories_per_setting=-1"),
+    ("scale.views", 0, "scale.views=0"),
+    ("scale.resolution", 0, "scale.resolution=0"),
+    ("scale.frames", 2, "scale.frames=2"),
+    ("scale.particle_count_factor", 2.0, "scale.particle_count_factor=2.0"),
+    ("generate.engine", "flex", "generate.engine='flex'"),
+    ("scenario.fps_ratio", 0.0, "scenario.fps_ratio=0.0"),
+    ("scenario.settings.env1.water", -5, "scenario.settings.env1.water=-5"),
+])
+def test_bad_value_names_key_and_allowed(key, value, expect):
+    cfg = compose_cfg()
+    with open_dict(cfg):
+        node, leaf = cfg, key.split(".")
+        for part in leaf[:-1]:
+            node = node[part]
+        node[leaf[-1]] = value
+    with pytest.raises(ConfigError) as e:
+        validate(cfg)
+    assert expect in str(e.value) and "allowed" in str(e.value)
+
+
+def test_cli_rejects_bad_stage_at_start_up(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "run.py"), "stage=train", f"hydra.run.dir={tmp_path}"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert r.returncode == 2
+    assert "stage='train'" in r.stderr and "generate | perception" in r.stderr
+
+
+def test_lengths_use_the_scene_unit():
+    pour = compose_cfg(["scenario=fluid_pour"]).scenario
+    push = compose_cfg(["scenario=granular_push"]).scenario
+    assert delta_m(pour) == pytest.approx(0.2 * pour.unit_m)
+    assert d_min_m(push) == pytest.approx(0.08 * push.unit_m)
+    assert grid_extent_m(pour) == pytest.approx(0.55)          # paper: 55 cm
+    assert grid_extent_m(push) == pytest.approx(6 * push.unit_m)
+
+
+def test_scales_keep_the_extrapolate_setting_largest():
+    from intphys.sim.scenes import build_setting
+
+    for scenario in ("fluid_pour", "fluid_cube_shake", "granular_push"):
+        cfg = compose_cfg([f"scenario={scenario}", "scale=small"])
+        counts = {s: build_setting(cfg.scenario, cfg.scale, s).particles.n for s in cfg.scenario.settings}
+        assert counts["extrapolate"] == max(counts.values()), (scenario, counts)
