@@ -26,3 +26,10 @@ def make_cfg(tmp_path):
         return compose_cfg(overrides, tmp_path)
 
     return _make
+
+
+@pytest.fixture(scope="session")
+def genesis_cache(tmp_path_factory) -> Path:
+    """One cache folder for every test that needs Genesis-made data, so each tiny
+    dataset is simulated once per session (kernels compile on first use)."""
+    return tmp_path_factory.mktemp("genesis_cache")

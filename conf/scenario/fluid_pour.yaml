@@ -47,7 +47,7 @@ d_min: 0.08                     # spacing-loss threshold, paper units
 bounds_m: [[-0.45, -0.45, 0.0], [0.45, 0.45, 0.8]]   # simulation domain
 cameras:
   target_m: [-0.03, 0.0, 0.25]
-  radius_m: 0.85
+  radius_m: 0.95
   elevations_deg: [25, 50, 25, 50, 25, 75]
   azimuths_deg: [0, 60, 120, 180, 240, 300]
   fov_deg: 50

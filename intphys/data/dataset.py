@@ -31,12 +31,17 @@ class MissingStageOutput(FileNotFoundError):
     """A stage's input is absent; the message says which command makes it."""
 
 
+# Scenario entries read only by perception/dynamics: changing them must not regenerate data.
+MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min")
+
+
 def generation_key(cfg: DictConfig) -> str:
     """Key of everything that determines the generated data (not model settings)."""
     s = cfg.scale
+    scene = {k: v for k, v in cfg.scenario.items() if k not in MODEL_ONLY_SCENARIO_KEYS}
     gen_scale = {k: s[k] for k in ("trajectories_per_setting", "frames", "views", "resolution",
                                     "particle_count_factor", "substep_factor", "shape_points")}
-    return config_key(cfg.scenario, gen_scale, cfg.generate, cfg.seed, GENERATOR_VERSION)
+    return config_key(scene, gen_scale, cfg.generate, cfg.seed, GENERATOR_VERSION)
 
 
 def dataset_root(cfg: DictConfig) -> Path:

@@ -81,7 +81,9 @@ def test_cache_key_ignores_model_settings_but_not_data_settings(make_cfg):
     base = make_cfg(["generate.engine=analytic"])
     other_model = make_cfg(["generate.engine=analytic", "seed=0", "trainer.log_every_n_steps=1"])
     other_data = make_cfg(["generate.engine=analytic", "scale.frames=13"])
-    assert dataset_root(base) == dataset_root(other_model)
+    readout = make_cfg(["generate.engine=analytic", "scenario.fps_ratio=0.2", "scenario.delta=0.3",
+                        "scale.grid_resolution_factor=0.9"])
+    assert dataset_root(base) == dataset_root(other_model) == dataset_root(readout)
     assert dataset_root(base) != dataset_root(other_data)
 
 

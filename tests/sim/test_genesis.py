@@ -30,10 +30,10 @@ def one_setting_cfg(tmp, scenario, setting="extrapolate", extra=()):
 
 
 @pytest.fixture(scope="module")
-def datasets(tmp_path_factory):
+def datasets(genesis_cache):
     out = {}
     for scenario in SCENES:
-        cfg = compose_cfg([f"scenario={scenario}"], tmp_path_factory.mktemp(scenario))
+        cfg = compose_cfg([f"scenario={scenario}"], genesis_cache)
         out[scenario] = (cfg, generate_dataset(cfg))
     return out
 
