@@ -19,6 +19,7 @@ import argparse
 import os
 import statistics
 import time
+from functools import partial
 
 import torch
 
@@ -78,11 +79,11 @@ def bench_size(n_nodes: int, repeats: int) -> dict:
     row = {"nodes": n_nodes}
     for name, switches in VARIANTS.items():
         sim = make_simulator(switches)
-        state = sim.init_state(free, zeros, zeros)
-        row[name] = median_time(lambda: sim.step(state, window, sb, 1), repeats)
+        step = partial(sim.step, sim.init_state(free, zeros, zeros), window, sb, 1)
+        row[name] = median_time(step, repeats)
         if name == "default":
             sim.bf16 = True
-            row["bf16"] = median_time(lambda: sim.step(state, window, sb, 1), repeats)
+            row["bf16"] = median_time(step, repeats)
     g = build_graph(free, zeros, window[-2], sb, DELTA, 32, 1)
     row["graph"] = median_time(lambda: build_graph(free, zeros, window[-2], sb, DELTA, 32, 1), repeats)
     row["edges"] = g.n_edges

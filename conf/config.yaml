@@ -58,4 +58,4 @@ eval:
   max_episodes: null       # per split (null: all)
   videos: true             # one rollout GIF per split (predicted vs true, camera 0)
   stiff_cases: [long_horizon, fast_actions, dense_cloud, sparse_cloud]
-  fast_actions_trajectories: 1   # per setting, generated with generate.speed_factor=2
+  fast_actions_settings: [env4]  # one trajectory each, generated with 2x the action speed

@@ -54,4 +54,5 @@ epochs:
   fluid_cube_shake: 30
   granular_push: 40
 max_time_s: null              # optional wall-clock cap on training (Lightning Timer)
+num_threads: null             # torch CPU threads during the stage (null: torch's default)
 eval_horizon: null            # rollout length of the summary's test check (null: whole episode)

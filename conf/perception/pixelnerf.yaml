@@ -28,10 +28,13 @@ renderer:
   background: [1.0, 1.0, 1.0]
   sigma_max: 1.0e6
   chunk_rays: 4096
+  n_probe: 128                 # hull probes per ray
 
 module:
   rgb_weight: 1.0
   mask_weight: 0.1             # opacity vs. mask BCE: a sharp density field (module.py says why)
+  hull: true                   # samples only inside the source masks' visual hull (renderer.py)
+  hull_dilate_px: 1
 
 optimizer:
   _target_: torch.optim.Adam

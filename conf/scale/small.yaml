@@ -31,4 +31,14 @@ perception:
     max_steps: -1
   readout:
     frames_per_encode: 16
-dynamics: {}
+dynamics:
+  # Well within the 3 minutes the default run leaves the stage on 2 CPU cores.
+  data:
+    horizon: 4
+    val_horizon: 8
+    start_stride: 2             # every other start frame: neighbouring windows overlap anyway
+  optimizer:
+    lr: 1.0e-3                  # 12 short epochs: 10x the paper's rate
+  epochs: {fluid_pour: 12, fluid_cube_shake: 12, granular_push: 12}
+  max_time_s: 170               # safety net: stop and keep the best checkpoint
+  num_threads: 1                # a few hundred points: one thread is faster than two

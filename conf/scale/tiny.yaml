@@ -10,7 +10,26 @@ scale:
   substep_factor: 1.0
   shape_points: 48               # points sampled on each known shape's surface
   grid_resolution_factor: 0.5
-perception: {}
+perception:
+  field:
+    width: 32
+    n_blocks: 2
+    n_freqs: 4
+  renderer:
+    n_samples: 16
+  optimizer:
+    lr: 1.0e-3
+  data:
+    frames_per_batch: 2
+    rays_per_frame: 128
+    train_frames_per_epoch: 8
+    val_frames: 2
+    val_rays: 128
+    preload: true
+    num_workers: 0
+  train:
+    max_epochs: 2
+    max_steps: -1
 dynamics:
   data:
     horizon: 3
@@ -19,3 +38,4 @@ dynamics:
     lr: 1.0e-3                      # few epochs: a larger step than the paper's 1e-4
   epochs: {fluid_pour: 3, fluid_cube_shake: 3, granular_push: 3}
   eval_horizon: 8
+  num_threads: 1

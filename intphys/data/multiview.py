@@ -104,6 +104,7 @@ def _to_item(store: FrameStore, ref: FrameRef, src: np.ndarray, views: np.ndarra
         o[sel], d[sel] = rays_for_pixels(K[v], E[v], uv[sel])
     return {
         "src_images": torch.from_numpy(images[src]).permute(0, 3, 1, 2).float() / 255.0,   # (Vs, 3, H, W)
+        "src_masks": torch.from_numpy(masks[src]),                                         # (Vs, H, W) uint8
         "src_K": torch.from_numpy(K[src]),
         "src_E": torch.from_numpy(E[src]),
         "rays_o": torch.from_numpy(o),

@@ -79,9 +79,11 @@ def shape_sequence(model: ParticleSimulator, shape_points: Sequence | Mapping, h
 
 @torch.no_grad()
 def rollout(model: ParticleSimulator, init_points, init_class, shape_points: Sequence | Mapping,
-            horizon: int, n_past: int | None = None, init_history=None, return_info: bool = False):
+            horizon: int, n_past: int | None = None, init_history=None, return_info: bool = False,
+            bf16: bool = False):
     """Predict ``horizon`` frames from one cloud (module docstring). Returns (H, N, 3) float32
-    (and the ``StepInfo`` with ``return_info``)."""
+    (and the ``StepInfo`` with ``return_info``). ``bf16`` runs the network's products in
+    bfloat16 (faster on CPUs with AMX/AVX-512 BF16; positions stay float32)."""
     if horizon < 0:
         raise ValueError(f"horizon={horizon}; allowed: an integer >= 0")
     dev = model.bounds.device
@@ -105,7 +107,11 @@ def rollout(model: ParticleSimulator, init_points, init_class, shape_points: Seq
     batch = torch.zeros(len(pos), dtype=torch.long, device=dev)
     state = model.init_state(pos, kind, batch, hist)
     shape_batch = torch.zeros(seq.shape[1], dtype=torch.long, device=dev)
-    preds = model.rollout(state, seq, shape_batch, 1, horizon, info)
+    before, model.bf16 = model.bf16, bool(bf16)
+    try:
+        preds = model.rollout(state, seq, shape_batch, 1, horizon, info)
+    finally:
+        model.bf16 = before
     out = torch.stack(preds).cpu()
     if info.n_clamped:
         log.info("rollout: %d point-steps clamped into the scene bounds", info.n_clamped)

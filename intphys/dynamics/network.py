@@ -40,7 +40,7 @@ def mlp(n_in: int, hidden: int, n_out: int, layers: int, final_relu: bool) -> nn
     for i in range(layers):
         mods.append(nn.Linear(sizes[i], sizes[i + 1]))
         if i < layers - 1 or final_relu:
-            mods.append(nn.ReLU())
+            mods.append(nn.ReLU(inplace=True))   # saves one (rows, H) buffer per layer
     return nn.Sequential(*mods)
 
 
@@ -56,9 +56,14 @@ class Propagator(nn.Module):
         self.hidden = hidden
         self.linear = nn.Linear(n_parts * hidden, hidden)
 
-    def part(self, i: int, x: torch.Tensor) -> torch.Tensor:
-        w = self.linear.weight[:, i * self.hidden:(i + 1) * self.hidden]
-        return x @ w.T
+    def weight_part(self, i: int) -> torch.Tensor:
+        """The (H, H) block of the weight that multiplies the i-th input."""
+        return self.linear.weight[:, i * self.hidden:(i + 1) * self.hidden]
+
+    def part(self, i: int, x: torch.Tensor, bias: bool = False) -> torch.Tensor:
+        """The i-th block's product x W_i^T (plus the layer's bias if ``bias``)."""
+        w = self.weight_part(i)
+        return torch.addmm(self.linear.bias, x, w.T) if bias else x @ w.T
 
     def forward(self, *parts: torch.Tensor) -> torch.Tensor:
         return torch.relu(self.linear(torch.cat(parts, dim=-1)))
@@ -96,11 +101,11 @@ class EncodePropagateDecode(nn.Module):
         """W_e z_e + b of P_e: (E, H). Folded through Q_e's last (linear) layer when possible."""
         P_e = self.edge_propagator
         if not self.fold:
-            return P_e.part(0, z_e) + P_e.linear.bias
+            return P_e.part(0, z_e, bias=True)
         last = self.edge_encoder[-1]
-        w_e = P_e.linear.weight[:, :P_e.hidden]
+        w_e = P_e.weight_part(0)
         a = self.edge_encoder[:-1](x_e)                     # last hidden layer of Q_e
-        return a @ (w_e @ last.weight).T + (w_e @ last.bias + P_e.linear.bias)
+        return torch.addmm(w_e @ last.bias + P_e.linear.bias, a, (w_e @ last.weight).T)
 
     def forward(self, x_v: torch.Tensor, x_e: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
                 n_out: int | None = None) -> torch.Tensor:
@@ -114,7 +119,7 @@ class EncodePropagateDecode(nn.Module):
             z_e = None if self.fold else self.edge_encoder(x_e)
             if self.split_edge_linear:
                 edge_const = self._edge_const(x_e, z_e)   # (E, H), fixed for all L steps
-        node_const = P_v.part(0, z_v) + P_v.linear.bias if self.split_edge_linear else None
+        node_const = P_v.part(0, z_v, bias=True) if self.split_edge_linear else None
         for _ in range(self.steps):
             if not self.cache_edge_encoding:
                 z_e = self.edge_encoder(x_e)
@@ -122,12 +127,16 @@ class EncodePropagateDecode(nn.Module):
                     edge_const = self._edge_const(x_e, z_e)
             if self.split_edge_linear:
                 # Per-node products, gathered per edge: V*H^2 instead of E*H^2 multiply-adds.
-                m = torch.relu(edge_const + P_e.part(1, h)[recv] + P_e.part(2, h)[send])
+                m = edge_const + P_e.part(1, h).index_select(0, recv)
+                m += P_e.part(2, h).index_select(0, send)
+                m = m.relu_()
             else:
                 m = P_e(z_e, h[recv], h[send])
             agg = m.new_zeros(V, m.shape[1]).index_add_(0, recv, m)
             if self.split_edge_linear:
-                h = torch.relu(node_const + P_v.part(1, h) + P_v.part(2, agg)) + h
+                u = node_const + P_v.part(1, h)
+                u += P_v.part(2, agg)
+                h = u.relu_() + h
             else:
                 h = P_v(z_v, h, agg) + h
         return self.decoder(h[:n_out])

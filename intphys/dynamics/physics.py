@@ -117,7 +117,7 @@ class ParticleSimulator(nn.Module):
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
         self.config = dict(classes=list(classes), materials=list(materials), n_history=int(n_history),
-                           radius=float(radius), max_neighbours=int(max_neighbours), network=dict(network),
+                           radius=float(radius), max_neighbours=int(max_neighbours), network={**network},
                            vel_scale=float(vel_scale), bounds=[list(map(float, b)) for b in bounds],
                            rigid_link_radius=None if rigid_link_radius is None else float(rigid_link_radius),
                            shape_spacing=None if shape_spacing is None else float(shape_spacing),
@@ -143,7 +143,7 @@ class ParticleSimulator(nn.Module):
         self.register_buffer("_eye", torch.eye(self.n_types), persistent=False)
 
     @classmethod
-    def from_config(cls, config: Mapping) -> "ParticleSimulator":
+    def from_config(cls, config: Mapping) -> ParticleSimulator:
         return cls(**copy.deepcopy(dict(config)))
 
     # ---- state ---------------------------------------------------------------------

@@ -171,6 +171,19 @@ def _copy_last(pos, kind, shapes, horizon, info):
 
 def run_dynamics(cfg: DictConfig) -> dict:
     """Train (or reuse) the dynamics model of ``cfg``; return the summary (module docstring)."""
+    threads = cfg.dynamics.get("num_threads")
+    if not threads:
+        return _run_dynamics(cfg)
+    # Small graphs gain nothing from a second thread, and lose a lot to a busy machine.
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        return _run_dynamics(cfg)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _run_dynamics(cfg: DictConfig) -> dict:
     index = DatasetIndex.from_config(cfg)
     if cfg.baseline.name == "copy_last":
         return {"baseline": "copy_last", "checkpoint": None, "key": None, "train_time_s": 0.0}

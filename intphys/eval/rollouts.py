@@ -28,7 +28,10 @@ def fps_indices(points: np.ndarray, n: int) -> np.ndarray:
         return np.arange(len(points))
     if n <= 0:
         return np.zeros(0, dtype=np.int64)
-    return np.asarray(fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), n, h=5), dtype=np.int64)
+    if n == 1:
+        return np.zeros(1, dtype=np.int64)
+    h = int(min(5, np.floor(np.log2(len(points)))))  # fpsample needs 2**h <= K
+    return np.asarray(fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), n, h=h), dtype=np.int64)
 
 
 @dataclass
@@ -63,7 +66,8 @@ def free_classes(classes: list[str], materials: list[str]) -> dict[int, str]:
 
 def score_step(pred: np.ndarray, pred_class: np.ndarray, truth: np.ndarray, truth_class: np.ndarray,
                free: dict[int, str], emd_points: int) -> dict[str, tuple[float, float]]:
-    """Chamfer and EMD per material for one frame: material -> (chamfer, emd)."""
+    """Chamfer and EMD per material for one frame: material -> (chamfer, emd).
+    ``emd_points=0`` skips the EMD (nan)."""
     out = {}
     for material in sorted(set(free.values())):
         ids = [c for c, m in free.items() if m == material]
@@ -74,8 +78,8 @@ def score_step(pred: np.ndarray, pred_class: np.ndarray, truth: np.ndarray, trut
             continue
         pt, qt = torch.from_numpy(np.ascontiguousarray(p)), torch.from_numpy(np.ascontiguousarray(q))
         n = min(emd_points, len(p), len(q))
-        e = emd(pt[fps_indices(p, n)], qt[fps_indices(q, n)])
-        out[material] = (float(chamfer_distance(pt, qt)), float(e))
+        e = float(emd(pt[fps_indices(p, n)], qt[fps_indices(q, n)])) if n > 0 else float("nan")
+        out[material] = (float(chamfer_distance(pt, qt)), e)
     return out
 
 

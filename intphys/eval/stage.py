@@ -11,6 +11,7 @@ report.md, error curves, error-vs-run-time plot, rollout GIFs; the same in Tenso
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import statistics
@@ -88,7 +89,7 @@ def run_evaluate(cfg: DictConfig) -> dict:
     ev = cfg.eval
     results = {m: {} for m in METHODS}
     perception_err: dict[str, dict[str, float]] = {}
-    engine_times, gifs = [], {}
+    engine_times, gifs, engine_name = [], {}, "genesis"
     stiff_inputs = []
     for split in ev.splits:
         paths = index.episode_paths(split)[: ev.max_episodes or None]
@@ -112,10 +113,11 @@ def run_evaluate(cfg: DictConfig) -> dict:
                                    ep.intrinsics[0], ep.extrinsics[0], name)
             if clouds is not None:
                 for t, (p, c) in enumerate(clouds):
-                    for mat, (ch, _) in score_step(p, c, ep.positions[t], ep.class_id, free, 1).items():
+                    for mat, (ch, _) in score_step(p, c, ep.positions[t], ep.class_id, free, 0).items():
                         if np.isfinite(ch):
                             perc[mat].append(ch)
             engine_times.append(ep.attrs["sim"]["wall_time_s"] / max(ep.n_frames - 1, 1))
+            engine_name = ep.attrs["sim"].get("engine", "genesis")
             if split == "test" and len(stiff_inputs) < 2:
                 stiff_inputs.append((name, ep, init_p, init_c, shapes, horizon))
         for m in METHODS:
@@ -133,6 +135,7 @@ def run_evaluate(cfg: DictConfig) -> dict:
         "dynamics_per_step_s": learned_step,
         "dynamics_per_rollout_s": _first(results["learned"], "time_per_rollout_s"),
         "engine_per_frame_s": engine_step,
+        "engine": engine_name,
         "speedup_vs_engine": (engine_step / learned_step) if engine_step and learned_step else None,
     }
     metrics = {"scenario": cfg.scenario.name, "scale": cfg.scale.name, "materials": index.materials,
@@ -230,10 +233,11 @@ def stiff_cases(cfg, model, index, inputs, free, bounds) -> list[dict]:
 def fast_action_rollouts(cfg, roll, inputs, free) -> list:
     from intphys.sim.generate import generate_dataset
 
-    fast = cfg.copy()
+    fast = copy.deepcopy(cfg)  # a shallow DictConfig copy would share (and change) cfg.generate
     with open_dict(fast):
         fast.generate.speed_factor = float(cfg.generate.speed_factor) * 2
-        fast.scale.trajectories_per_setting = int(cfg.eval.fast_actions_trajectories)
+        fast.scale.trajectories_per_setting = 1
+        fast.scenario.settings = {k: cfg.scenario.settings[k] for k in cfg.eval.fast_actions_settings}
     try:
         ds = DatasetIndex.load(generate_dataset(fast)["root"])
     except Exception as e:  # noqa: BLE001 - reported in the stability table, not fatal
@@ -241,7 +245,7 @@ def fast_action_rollouts(cfg, roll, inputs, free) -> list:
         return []
     n_init = int(np.median([len(p) for _, _, p, _, _, _ in inputs])) if inputs else 64
     rs = []
-    for path in ds.episode_paths("test") + ds.episode_paths("train"):
+    for path in [p for split in ("train", "val", "test", "extrapolate") for p in ds.episode_paths(split)]:
         ep = read_episode(path, images=False)
         keep = np.isin(ep.class_id, list(free))
         p0, c0 = ep.positions[0][keep], ep.class_id[keep]
@@ -297,12 +301,10 @@ def log_tensorboard(cfg, metrics, figures, gifs) -> None:
     for name, (_, img) in figures.items():
         if img.ndim == 3:
             tb.add_image(f"eval/{name}", img, dataformats="HWC")
-        else:  # a GIF: (T, H, W, 3) -> video (1, T, 3, H, W)
-            try:
-                tb.add_video(f"eval/{name}", torch.from_numpy(img).permute(0, 3, 1, 2)[None], fps=10)
-            except Exception as e:  # noqa: BLE001 - moviepy missing: keep a frame strip instead
-                log.info("tensorboard video unavailable (%s); logging frames", e)
-                tb.add_images(f"eval/{name}", img[:: max(1, len(img) // 8)], dataformats="NHWC")
+        else:  # a rollout GIF (T, H, W, 3): eight frames as an image strip (TensorBoard's
+            # video summary needs moviepy 1.x, which Genesis's moviepy 2 replaces)
+            tb.add_images(f"eval/{name}", img[np.linspace(0, len(img) - 1, min(8, len(img))).astype(int)],
+                          dataformats="NHWC")
     tb.flush()
 
 

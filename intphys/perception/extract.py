@@ -42,6 +42,7 @@ import torch.nn.functional as F
 from scipy.spatial import cKDTree
 from torch import Tensor, nn
 
+from intphys.perception.hull import dilate
 from intphys.perception.rays import camera_centres, inside_image, project
 from intphys.perception.views import SourceViews, encode_views
 
@@ -108,10 +109,7 @@ class Projection:
 
 def carve(proj: Projection, masks: Tensor, dilate_px: int) -> Tensor:
     """Visual-hull test: masks (V, H, W) class ids -> (G,) bool, True where no view sees background."""
-    fg = (masks > 0).float().unsqueeze(1)
-    if dilate_px > 0:
-        fg = F.max_pool2d(fg, 2 * dilate_px + 1, stride=1, padding=dilate_px)
-    fg = fg[:, 0].flatten(1) > 0.5                                     # (V, H*W)
+    fg = dilate(masks > 0, dilate_px).flatten(1)                       # (V, H*W)
     seen_fg = torch.gather(fg, 1, proj.pix)                            # (V, G)
     return (seen_fg | ~proj.inside).all(0) & proj.inside.any(0)
 

@@ -31,6 +31,7 @@ from lightning.pytorch.loggers import TensorBoardLogger
 from torch import Tensor, nn
 from torchmetrics.image import PeakSignalNoiseRatio
 
+from intphys.perception.hull import MaskHull
 from intphys.perception.views import encode_views
 
 
@@ -43,16 +44,19 @@ class PerceptionModule(L.LightningModule):
         rgb_weight, mask_weight: loss weights (see the module docstring).
         reference_rgb: constant colour for the baseline PSNR (3,).
         monitor: metric the scheduler watches.
+        hull: render inside the visual hull of the source views' masks only (renderer.py).
+        hull_dilate_px: mask dilation for that hull.
     """
 
     def __init__(self, encoder: nn.Module, field: nn.Module, renderer: nn.Module, optimizer, scheduler=None,
                  rgb_weight: float = 1.0, mask_weight: float = 0.1, reference_rgb=(0.5, 0.5, 0.5),
-                 monitor: str = "val/loss"):
+                 monitor: str = "val/loss", hull: bool = True, hull_dilate_px: int = 1):
         super().__init__()
         self.save_hyperparameters(ignore=["encoder", "field", "renderer", "optimizer", "scheduler"])
         self.encoder, self.field, self.renderer = encoder, field, renderer
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.rgb_weight, self.mask_weight, self.monitor = float(rgb_weight), float(mask_weight), monitor
+        self.use_hull, self.hull_dilate_px = bool(hull), int(hull_dilate_px)
         self.register_buffer("reference_rgb", torch.as_tensor(reference_rgb, dtype=torch.float32))
         self.val_psnr = PeakSignalNoiseRatio(data_range=1.0)
         self.val_psnr_const = PeakSignalNoiseRatio(data_range=1.0)
@@ -60,10 +64,17 @@ class PerceptionModule(L.LightningModule):
         self.batch_origin = "origin unknown"
 
     # ---- forward ------------------------------------------------------------------------
+    def hull(self, batch: dict) -> MaskHull | None:
+        """The visual hull of the batch's source masks (None when disabled)."""
+        if not self.use_hull:
+            return None
+        return MaskHull.from_masks(batch["src_masks"], batch["src_K"], batch["src_E"], self.hull_dilate_px)
+
     def render_batch(self, batch: dict, perturb: bool | None = None) -> dict[str, Tensor]:
         """Encode the batch's source views and render its rays: rgb (B, R, 3), acc (B, R), depth (B, R)."""
         views = encode_views(self.encoder, batch["src_images"], batch["src_K"], batch["src_E"])
-        return self.renderer(self.field, views, batch["rays_o"], batch["rays_d"], perturb=perturb)
+        return self.renderer(self.field, views, batch["rays_o"], batch["rays_d"], perturb=perturb,
+                             hull=self.hull(batch))
 
     def losses(self, out: dict[str, Tensor], batch: dict) -> dict[str, Tensor]:
         fg = batch["fg"]
@@ -123,7 +134,7 @@ class PerceptionModule(L.LightningModule):
         H, W = batch.pop("hw")
         batch = {k: v.to(self.device) for k, v in batch.items()}
         views = encode_views(self.encoder, batch["src_images"], batch["src_K"], batch["src_E"])
-        out = self.renderer.render_chunked(self.field, views, batch["rays_o"], batch["rays_d"])
+        out = self.renderer.render_chunked(self.field, views, batch["rays_o"], batch["rays_d"], hull=self.hull(batch))
         img = lambda x: x.reshape(H, W, -1).permute(2, 0, 1).clamp(0, 1).cpu()  # noqa: E731
         tb, step = logger.experiment, self.global_step
         tb.add_image("val/rendered_vs_true", torch.cat([img(out["rgb"][0]), img(batch["rgb"][0])], -1), step)

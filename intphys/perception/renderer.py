@@ -14,6 +14,12 @@ Every term lies in [0, 1] for any density in [0, inf]; raw densities are cleaned
 (NaN -> 0, negative -> 0, +inf and huge -> ``sigma_max``), and rays that miss the box
 have zero-length intervals, hence acc = 0 and the background colour.
 
+With a ``MaskHull`` (the visual hull of the source views' masks) the samples are spread
+over the part of the ray that crosses the hull instead of the whole box, and the field
+is evaluated only at samples inside it (density 0 elsewhere): the same work buys a much
+finer sampling of the objects, and the field is never asked about space the read-out
+carves away anyway.
+
 Glossary: B batch (frames), R rays, S samples per ray.
 """
 
@@ -22,6 +28,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from intphys.perception.hull import MaskHull
 from intphys.perception.rays import ray_box
 from intphys.perception.views import SourceViews
 
@@ -76,57 +83,79 @@ class VolumeRenderer(nn.Module):
         background: RGB in [0, 1] behind the field.
         sigma_max: cap on densities (per metre), keeps products finite.
         chunk_rays: rays per field call in ``render_chunked`` (inference).
+        n_probe: points per ray probing the hull (only with a hull).
     """
 
     def __init__(self, bounds, n_samples: int = 64, n_fine: int = 0, background=(1.0, 1.0, 1.0),
-                 sigma_max: float = 1e6, chunk_rays: int = 4096):
+                 sigma_max: float = 1e6, chunk_rays: int = 4096, n_probe: int = 128):
         super().__init__()
         b = torch.as_tensor(bounds, dtype=torch.float32)
         self.register_buffer("lo", b[0])
         self.register_buffer("hi", b[1])
         self.register_buffer("background", torch.as_tensor(background, dtype=torch.float32))
         self.n_samples, self.n_fine = int(n_samples), int(n_fine)
-        self.sigma_max, self.chunk_rays = float(sigma_max), int(chunk_rays)
+        self.sigma_max, self.chunk_rays, self.n_probe = float(sigma_max), int(chunk_rays), int(n_probe)
 
-    def _query(self, field: nn.Module, views: SourceViews, o: Tensor, d: Tensor, t: Tensor):
+    def _query(self, field: nn.Module, views: SourceViews, o: Tensor, d: Tensor, t: Tensor,
+               hull: MaskHull | None, hit: Tensor | None):
+        """Field at the samples t (B, R, S) -> sigma (B, R, S), rgb (B, R, S, 3).
+
+        With a hull only samples inside it are evaluated (per frame, compacted)."""
         B, R, S = t.shape
         pts = (o.unsqueeze(-2) + t.unsqueeze(-1) * d.unsqueeze(-2)).reshape(B, R * S, 3)
         dirs = d.unsqueeze(-2).expand(B, R, S, 3).reshape(B, R * S, 3)
-        sigma, rgb = field(pts, dirs, views)
-        return sigma.reshape(B, R, S), rgb.reshape(B, R, S, 3)
+        if hull is None:
+            sigma, rgb = field(pts, dirs, views)
+            return sigma.reshape(B, R, S), rgb.reshape(B, R, S, 3)
+        inside = hull.contains(pts) & hit.unsqueeze(-1).expand(B, R, S).reshape(B, R * S)
+        sig_rows, rgb_rows = [], []
+        for b in range(B):
+            idx = inside[b].nonzero()[:, 0]
+            sig_b, rgb_b = pts.new_zeros(R * S), pts.new_zeros(R * S, 3)
+            if len(idx):
+                s_, c_ = field(pts[b, idx][None], dirs[b, idx][None], views.frame(b))
+                sig_b = sig_b.index_put((idx,), s_[0])
+                rgb_b = rgb_b.index_put((idx,), c_[0])
+            sig_rows.append(sig_b)
+            rgb_rows.append(rgb_b)
+        return torch.stack(sig_rows).reshape(B, R, S), torch.stack(rgb_rows).reshape(B, R, S, 3)
 
     def forward(self, field: nn.Module, views: SourceViews, origins: Tensor, dirs: Tensor,
-                perturb: bool | None = None) -> dict[str, Tensor]:
+                perturb: bool | None = None, hull: MaskHull | None = None) -> dict[str, Tensor]:
         """origins, dirs (B, R, 3) -> rgb (B, R, 3), acc (B, R), depth (B, R), weights (B, R, S').
 
-        ``perturb`` (default: ``self.training``) jitters samples inside their bins.
+        ``perturb`` (default: ``self.training``) jitters samples inside their bins;
+        ``hull`` restricts samples and field queries to the visual hull.
         """
         if origins.shape != dirs.shape or origins.dim() != 3 or origins.shape[-1] != 3:
             raise ValueError(f"rays must be origins, dirs (B, R, 3); got {tuple(origins.shape)}, {tuple(dirs.shape)}")
         perturb = self.training if perturb is None else perturb
-        near, far, _ = ray_box(origins, dirs, self.lo, self.hi)            # (B, R)
+        near, far, hit = ray_box(origins, dirs, self.lo, self.hi)          # (B, R)
+        if hull is not None:
+            near, far, hit = hull.interval(origins, dirs, near, far, self.n_probe)
         S = self.n_samples
         u = (torch.arange(S, device=origins.device, dtype=origins.dtype) + 0.5) / S
         u = u.expand(*near.shape, S)
         if perturb:
             u = u + (torch.rand_like(u) - 0.5) / S
         t = near.unsqueeze(-1) + (far - near).unsqueeze(-1) * u            # (B, R, S)
-        sigma, rgb = self._query(field, views, origins, dirs, t)
+        sigma, rgb = self._query(field, views, origins, dirs, t, hull, hit)
         out = composite(sigma, rgb, t, far, self.background, self.sigma_max)
         if self.n_fine > 0:
             edges = near.unsqueeze(-1) + (far - near).unsqueeze(-1) * torch.linspace(
                 0, 1, S + 1, device=origins.device, dtype=origins.dtype)
-            t_f = sample_pdf(edges, out["weights"].detach(), self.n_fine, deterministic=not perturb)
-            t_all, order = torch.sort(torch.cat([t, t_f.detach()], -1), -1)
-            s_f, c_f = self._query(field, views, origins, dirs, t_f.detach())
+            t_f = sample_pdf(edges, out["weights"].detach(), self.n_fine, deterministic=not perturb).detach()
+            t_all, order = torch.sort(torch.cat([t, t_f], -1), -1)
+            s_f, c_f = self._query(field, views, origins, dirs, t_f, hull, hit)
             sigma_all = torch.gather(torch.cat([sigma, s_f], -1), -1, order)
             rgb_all = torch.gather(torch.cat([rgb, c_f], -2), -2, order.unsqueeze(-1).expand(-1, -1, -1, 3))
             out = composite(sigma_all, rgb_all, t_all, far, self.background, self.sigma_max)
         return out
 
     @torch.no_grad()
-    def render_chunked(self, field: nn.Module, views: SourceViews, origins: Tensor, dirs: Tensor) -> dict[str, Tensor]:
+    def render_chunked(self, field: nn.Module, views: SourceViews, origins: Tensor, dirs: Tensor,
+                       hull: MaskHull | None = None) -> dict[str, Tensor]:
         """Like ``forward`` without gradients, ``chunk_rays`` rays at a time; no weights returned."""
-        parts = [self.forward(field, views, o, d, perturb=False)
+        parts = [self.forward(field, views, o, d, perturb=False, hull=hull)
                  for o, d in zip(origins.split(self.chunk_rays, 1), dirs.split(self.chunk_rays, 1))]
         return {k: torch.cat([p[k] for p in parts], 1) for k in ("rgb", "acc", "depth")}

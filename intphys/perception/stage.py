@@ -109,8 +109,7 @@ def build_module(cfg: DictConfig, reference_rgb=(0.5, 0.5, 0.5)) -> PerceptionMo
     encoder, field, renderer = build_parts(cfg)
     return PerceptionModule(encoder, field, renderer, optimizer=instantiate(p.optimizer),
                             scheduler=instantiate(p.scheduler) if p.get("scheduler") else None,
-                            rgb_weight=p.module.rgb_weight, mask_weight=p.module.mask_weight,
-                            reference_rgb=reference_rgb)
+                            reference_rgb=reference_rgb, **p.module)
 
 
 def build_datamodule(cfg: DictConfig, index: DatasetIndex) -> MultiViewDataModule:

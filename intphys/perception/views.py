@@ -35,6 +35,10 @@ class SourceViews:
     def n_views(self) -> int:
         return self.feats.shape[1]
 
+    def frame(self, b: int) -> "SourceViews":
+        """The views of frame ``b`` alone (B = 1)."""
+        return SourceViews(self.feats[b:b + 1], self.K[b:b + 1], self.E[b:b + 1], self.image_hw)
+
     def _grid(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """x (B, P, 3) -> grid_sample coordinates (B, V, P, 2) in [-1, 1], valid (B, V, P)."""
         B = self.feats.shape[0]

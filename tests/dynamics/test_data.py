@@ -23,7 +23,7 @@ def datamodule(cfg, points, **over):
 
 def test_windows_are_packed_and_complete(toy_dataset):
     cfg, points = toy_dataset(["scenario=fluid_cube_shake"], T=12)
-    index, dm = datamodule(cfg, points)
+    _, dm = datamodule(cfg, points)
     batch = next(iter(dm.train_dataloader()))
     n_s, H, B = cfg.dynamics.n_history, cfg.dynamics.data.horizon, cfg.dynamics.data.batch_size
     assert batch["n_samples"] == B and len(batch["origins"]) == B
@@ -39,8 +39,8 @@ def test_windows_are_packed_and_complete(toy_dataset):
 
 
 def test_particle_source_has_correspondence_and_history(toy_dataset):
-    cfg, points = toy_dataset(["scenario=granular_push", "baseline=gt_particles"], T=12)
-    index, dm = datamodule(cfg, None)
+    cfg, _ = toy_dataset(["scenario=granular_push", "baseline=gt_particles"], T=12)
+    _, dm = datamodule(cfg, None)
     ds = dm.train_dataloader().dataset
     item = ds[3]                                   # t0 = 3: real history
     assert item["correspondence"] and item["hist"].shape == (len(item["pos"]), cfg.dynamics.n_history, 3)

@@ -133,3 +133,23 @@ def test_extreme_inputs_give_finite_results_or_clear_errors():
         rollout(sim, pts, torch.full((10,), 2), [shapes], horizon=2)   # class 2 is the container
     with pytest.raises(ValueError, match="frames"):
         rollout(sim, pts, cls, [shapes[:2]], horizon=5)
+
+
+def test_bf16_inference_stays_close_to_float32():
+    sim = small_simulator(bounds=WIDE).eval()
+    pts, cls, shapes = scene()
+    ref = rollout(sim, pts, cls, [shapes], horizon=4)
+    fast = rollout(sim, pts, cls, [shapes], horizon=4, bf16=True)
+    moved = (ref - pts).abs().max()
+    assert torch.isfinite(fast).all() and (fast - ref).abs().max() < 0.05 * moved + 1e-5
+    assert not sim.bf16   # the switch is restored
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_rollout_on_cuda_matches_cpu():
+    sim = small_simulator(bounds=WIDE).eval()
+    pts, cls, shapes = scene()
+    ref = rollout(sim, pts, cls, [shapes], horizon=3)
+    out = rollout(sim.cuda(), pts, cls, [shapes], horizon=3)
+    torch.testing.assert_close(out, ref, rtol=0, atol=1e-4)

@@ -16,7 +16,6 @@ from intphys.data.episode import read_episode
 from intphys.data.synthetic import write_synthetic_dataset
 from intphys.dynamics import stage
 from intphys.dynamics.inference import load_dynamics, rollout
-from intphys.eval.metrics import chamfer_distance
 from intphys.training import NonFiniteError
 
 from .toy_data import pseudo_inferred_clouds

@@ -1,0 +1,52 @@
+"""The dynamics configs compose and reach the objects they are meant to change."""
+
+from __future__ import annotations
+
+import pytest
+
+from intphys.config import delta_m
+from intphys.dynamics import stage
+
+from .conftest import small_simulator
+
+
+def test_paper_scale_carries_the_supplement_numbers(make_cfg):
+    cfg = make_cfg(["scale=paper"])
+    d = cfg.dynamics
+    assert d.optimizer.lr == 1e-4 and d.scheduler.factor == 0.2 and d.scheduler.patience == 3
+    assert d.data.batch_size == 4 and dict(d.epochs) == {"fluid_pour": 20, "fluid_cube_shake": 30, "granular_push": 40}
+    assert d.network.hidden == 150 and d.network.encoder_layers == 3
+    assert d.loss.spacing and d.loss.spacing_weight == 10.0
+    for scene, delta in (("fluid_pour", 0.2), ("fluid_cube_shake", 0.15), ("granular_push", 0.15)):
+        c = make_cfg(["scale=paper", f"scenario={scene}"])
+        assert c.scenario.delta == delta and stage.radius_m(c) == pytest.approx(delta * c.scenario.unit_m)
+        assert stage.epochs_for(c) == d.epochs[scene]
+
+
+def test_ablations_change_the_loss_and_the_radius(make_cfg):
+    base = make_cfg([])
+    sim = small_simulator()
+    assert stage.build_module(base, sim).weights.spacing == 10.0
+    assert stage.build_module(make_cfg(["ablation=no_spacing"]), sim).weights.spacing == 0.0
+    assert stage.build_module(make_cfg(["ablation=emd"]), sim).weights.emd == 1.0
+    assert stage.radius_m(make_cfg(["ablation=delta_small"])) == pytest.approx(0.5 * delta_m(base.scenario))
+    assert stage.radius_m(make_cfg(["ablation=delta_large"])) == pytest.approx(1.5 * delta_m(base.scenario))
+    # An ablation changes the dynamics key, never the data.
+    assert stage.dynamics_key(make_cfg(["ablation=no_spacing"]), "p") != stage.dynamics_key(base, "p")
+
+
+def test_gt_particle_baseline_switches_the_data(make_cfg):
+    cfg = make_cfg(["baseline=gt_particles"])
+    from intphys.baselines import gt_particles
+
+    assert gt_particles.is_active(cfg) and gt_particles.settings(cfg)["observed_history"]
+    w = stage.build_module(cfg, small_simulator()).weights
+    assert w.position == 1.0 and w.spacing == 0.0
+
+
+def test_observed_history_needs_particles(make_cfg):
+    from intphys.config import ConfigError
+
+    cfg = make_cfg(["dynamics.data.observed_history=true"])
+    with pytest.raises(ConfigError, match="source=particles"):
+        stage.build_datamodule(cfg, None, None)
