@@ -1,6 +1,6 @@
 """Time of one dynamics rollout step (graph build + features + network) on the CPU.
 
-    python -m benchmarks.bench_dynamics [--sizes 300 700 2000 5000] [--repeats 15] [--threads 2]
+    python -m benchmarks.bench_dynamics [--sizes 300 700 2000 5000] [--repeats 15] [--threads 2] [--compile]
 
 A synthetic FluidPour-like scene: 80 % of the nodes are free points in a cube whose
 density gives about 25 neighbours within delta (the paper's 20-30), 20 % are shape points
@@ -9,8 +9,9 @@ Prints, per size, the median over ``--repeats`` runs of: the graph build alone; 
 whole step with both exact speed-ups (split edge linear + edge encoding once, "step");
 the whole step with each speed-up switched off (ratio to "step" in brackets); with
 encoders ending linear so W_e folds into Q_e ("linear_end", another architecture); and
-"step" with a bfloat16 network ("bf16"). Timings are inference (no gradient). Shared
-machines: the load average is printed with the table.
+"step" with a bfloat16 network ("bf16"); with ``--compile``, "step" with
+``torch.compile(network, dynamic=True)`` ("compiled"). Timings are inference (no
+gradient). Shared machines: the load average is printed with the table.
 """
 
 from __future__ import annotations
@@ -70,8 +71,26 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
+_COMPILED: dict = {}
+
+
+def compiled_simulator() -> ParticleSimulator:
+    """The default simulator with ``torch.compile(network, dynamic=True)``; compiled once
+    (the first step pays the compile time, reported separately), reused for every size."""
+    if "sim" not in _COMPILED:
+        sim = make_simulator({})
+        sim.network = torch.compile(sim.network, dynamic=True)
+        free, window = make_scene(300)
+        zeros = torch.zeros(len(free), dtype=torch.long)
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            sim.step(sim.init_state(free, zeros, zeros), window, torch.zeros(window.shape[1], dtype=torch.long), 1)
+        _COMPILED.update(sim=sim, compile_s=time.perf_counter() - t0)
+    return _COMPILED["sim"]
+
+
 @torch.no_grad()
-def bench_size(n_nodes: int, repeats: int) -> dict:
+def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dict:
     free, window = make_scene(n_nodes)
     N = len(free)
     zeros = torch.zeros(N, dtype=torch.long)
@@ -84,6 +103,9 @@ def bench_size(n_nodes: int, repeats: int) -> dict:
         if name == "default":
             sim.bf16 = True
             row["bf16"] = median_time(step, repeats)
+    if compile_network:
+        sim = compiled_simulator()
+        row["compiled"] = median_time(partial(sim.step, sim.init_state(free, zeros, zeros), window, sb, 1), repeats)
     g = build_graph(free, zeros, window[-2], sb, DELTA, 32, 1)
     row["graph"] = median_time(lambda: build_graph(free, zeros, window[-2], sb, DELTA, 32, 1), repeats)
     row["edges"] = g.n_edges
@@ -96,21 +118,24 @@ def main(argv=None) -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[300, 700, 2000, 5000])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    ap.add_argument("--compile", action="store_true", help="add a torch.compile column (compiles once)")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
           f"load average {load:.2f}, median of {args.repeats}")
-    cols = ["no_split", "no_cache", "neither", "linear_end", "bf16"]
+    cols = ["no_split", "no_cache", "neither", "linear_end", "bf16"] + (["compiled"] if args.compile else [])
     print("| nodes | edges | avg neighbours | graph (ms) | step (ms) | "
           + " | ".join(f"{c} (ms, x step)" for c in cols) + " |")
     print("|" + "---|" * (5 + len(cols)))
     for n in args.sizes:
-        r = bench_size(n, args.repeats if n <= 2000 else max(3, args.repeats // 3))
+        r = bench_size(n, args.repeats if n <= 2000 else max(3, args.repeats // 3), args.compile)
         cells = [f"{1e3 * r[c]:.2f} ({r[c] / r['default']:.2f}x)" for c in cols]
         print(f"| {n} | {r['edges']} | {r['avg_neighbours']:.1f} | {1e3 * r['graph']:.2f} | "
               f"{1e3 * r['default']:.2f} | " + " | ".join(cells) + " |", flush=True)
+    if args.compile:
+        print(f"torch.compile: {_COMPILED['compile_s']:.1f} s once (first step), not in the table")
 
 
 if __name__ == "__main__":

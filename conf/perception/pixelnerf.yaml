@@ -33,6 +33,8 @@ renderer:
 module:
   rgb_weight: 1.0
   mask_weight: 0.1             # opacity vs. mask BCE: a sharp density field (module.py says why)
+  occupancy_weight: 0.05       # one-voxel occupancy -> 0 before / 1 behind the surface (module.py)
+  occupancy_solid_weight: 0.3
   hull: true                   # samples only inside the source masks' visual hull (renderer.py)
   hull_dilate_px: 1
 

@@ -21,7 +21,7 @@ perception:
   data:
     frames_per_batch: 4
     rays_per_frame: 512
-    train_frames_per_epoch: 128
+    train_frames_per_epoch: 160
     val_frames: 16
     val_rays: 512
     preload: true
@@ -32,6 +32,11 @@ perception:
   readout:
     frames_per_encode: 16
 dynamics:
+  graph:
+    # Coarser scales have fewer, coarser points: the paper's delta would leave most points
+    # without neighbours (supplement 2.2 picks delta for 20-30), so it is doubled here
+    # (a factor of its own: the delta ablations still scale it by their delta_scale).
+    scale_delta_factor: 2.0
   # Well within the 3 minutes the default run leaves the stage on 2 CPU cores.
   data:
     horizon: 4

@@ -31,6 +31,11 @@ perception:
     max_epochs: 2
     max_steps: -1
 dynamics:
+  graph:
+    # Coarser scales have fewer, coarser points: the paper's delta would leave most points
+    # without neighbours (supplement 2.2 picks delta for 20-30), so it is doubled here
+    # (a factor of its own: the delta ablations still scale it by their delta_scale).
+    scale_delta_factor: 2.0
   data:
     horizon: 3
     val_horizon: 6

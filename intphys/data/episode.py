@@ -75,7 +75,6 @@ def write_episode(path: str | Path, ep: Episode, compression_level: int = 4) -> 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    T = ep.n_frames
     kw = dict(compression="gzip", compression_opts=compression_level, shuffle=True)
     with h5py.File(tmp, "w") as f:
         # One frame per chunk: datasets are read frame by frame.
@@ -96,13 +95,21 @@ def write_episode(path: str | Path, ep: Episode, compression_level: int = 4) -> 
         f.create_dataset("actions", data=ep.actions.astype(np.float32))
         for k, v in ep.attrs.items():
             f.attrs[k] = json.dumps(v) if k in _JSON_ATTRS else v
-        f.attrs["n_frames"] = T
+        f.attrs["n_frames"] = ep.n_frames
         f.attrs["generator_version"] = GENERATOR_VERSION
         f.attrs[COMPLETE_ATTR] = True
-        f.flush()
-        os.fsync(f.id.get_vfd_handle()) if hasattr(f.id, "get_vfd_handle") else None
+    _fsync(tmp)
     os.replace(tmp, path)
     return path
+
+
+def _fsync(path: Path) -> None:
+    """Flush a closed file to disk before it is renamed into place."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _decode_attrs(raw: h5py.AttributeManager) -> dict:

@@ -266,7 +266,11 @@ class PointCloudDataModule(L.LightningDataModule):
         return self._loader(self.episodes("train"), self.horizon, shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
-        return self._loader(self.val_episodes(), self.val_horizon, shuffle=False)
+        val = self.val_episodes()
+        if not len(RolloutWindows(val, self.n_history, self.val_horizon, self.start_stride)):
+            log.warning("no validation windows with points: validating on the training episodes")
+            val = self.episodes("train")
+        return self._loader(val, self.val_horizon, shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
         return self._loader(self.episodes("test"), self.val_horizon, shuffle=False)

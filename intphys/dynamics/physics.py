@@ -116,12 +116,14 @@ class ParticleSimulator(nn.Module):
         super().__init__()
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
-        self.config = dict(classes=list(classes), materials=list(materials), n_history=int(n_history),
-                           radius=float(radius), max_neighbours=int(max_neighbours), network={**network},
-                           vel_scale=float(vel_scale), bounds=[list(map(float, b)) for b in bounds],
-                           rigid_link_radius=None if rigid_link_radius is None else float(rigid_link_radius),
-                           shape_spacing=None if shape_spacing is None else float(shape_spacing),
-                           feature_clip=float(feature_clip))
+        self.config = {
+            "classes": list(classes), "materials": list(materials), "n_history": int(n_history),
+            "radius": float(radius), "max_neighbours": int(max_neighbours), "network": {**network},
+            "vel_scale": float(vel_scale), "bounds": [list(map(float, b)) for b in bounds],
+            "rigid_link_radius": None if rigid_link_radius is None else float(rigid_link_radius),
+            "shape_spacing": None if shape_spacing is None else float(shape_spacing),
+            "feature_clip": float(feature_clip),
+        }
         self.materials = list(materials)
         self.n_history = int(n_history)
         self.max_neighbours = int(max_neighbours)

@@ -57,8 +57,10 @@ def points_dir(cfg: DictConfig) -> Path:
 
 
 def radius_m(cfg: DictConfig) -> float:
-    """Neighbour threshold delta of this run (the scene's, times the ablation's factor)."""
-    return delta_m(cfg.scenario) * float(cfg.dynamics.graph.delta_scale)
+    """Neighbour threshold delta of this run: the scene's, times the ablation's factor,
+    times the scale's (coarser scales have coarser point clouds)."""
+    g = cfg.dynamics.graph
+    return delta_m(cfg.scenario) * float(g.delta_scale) * float(g.scale_delta_factor)
 
 
 def dynamics_key(cfg: DictConfig, source_key: str) -> str:

@@ -14,6 +14,16 @@ masks are already inputs (they label the points), so supervising opacity with th
 makes the field opaque on objects and empty elsewhere — a sharp density field — and
 lets colour be fitted where it is defined, on foreground pixels.
 
+Occupancy prior (``occupancy_weight`` > 0): rendering only needs the *integral* of
+density along a ray to saturate, which a short training reaches with density spread
+thinly over the whole hull interval — every voxel then has an occupancy far below the
+read-out's 0.99 (1 - exp(-sigma * voxel), voxel = the read-out grid's cell) and the
+cloud comes out empty. The prior turns the renderer's own transmittance into a
+per-sample target on that one-voxel occupancy: 0 in front of the rendered surface
+(light still passes), 1 behind it (the inside of an opaque object). Density becomes a
+step at the surface and fills the objects, the way the 0.99 threshold expects; free
+space seen through in any view wins over "hidden" (``occupancy_solid_weight`` < 1).
+
 Validation (held-out views): loss, PSNR over foreground pixels, the PSNR of a constant
 prediction (the mean foreground colour of the training images) on the same pixels,
 and the IoU of (acc > 0.5) with the mask. Each validation epoch also logs the
@@ -35,6 +45,22 @@ from intphys.perception.hull import MaskHull
 from intphys.perception.views import encode_views
 
 
+def occupancy_prior(sigma: Tensor, trans_after: Tensor, evaluated: Tensor, voxel: float,
+                    solid_weight: float) -> Tensor:
+    """Pull each sample's one-voxel occupancy 1 - exp(-sigma * voxel) towards 0 where the
+    ray still passes (light gets past the sample) and towards 1 behind the rendered
+    surface (where it no longer does); mean over the evaluated samples.
+
+    sigma, trans_after, evaluated (B, R, S); the target 1 - trans_after is not
+    differentiated. ``solid_weight`` < 1 lets a view that sees past a point (free
+    space) outvote views in which it is hidden (solid)."""
+    occ = (-torch.expm1(-sigma * voxel)).clamp(1e-4, 1 - 1e-4)
+    target = (1.0 - trans_after).detach()
+    bce = -(solid_weight * target * occ.log() + (1.0 - target) * (1.0 - occ).log())
+    w = evaluated.to(bce.dtype)
+    return (bce * w).sum() / w.sum().clamp(min=1.0)
+
+
 class PerceptionModule(L.LightningModule):
     """Args:
         encoder, field, renderer: the three parts (``PyramidEncoder``, ``ConditionedField``,
@@ -46,17 +72,23 @@ class PerceptionModule(L.LightningModule):
         monitor: metric the scheduler watches.
         hull: render inside the visual hull of the source views' masks only (renderer.py).
         hull_dilate_px: mask dilation for that hull.
+        occupancy_weight: weight of the occupancy prior (0: off).
+        occupancy_voxel: length (m) the prior measures occupancy over: the read-out voxel.
+        occupancy_solid_weight: weight of its "solid behind the surface" half.
     """
 
     def __init__(self, encoder: nn.Module, field: nn.Module, renderer: nn.Module, optimizer, scheduler=None,
                  rgb_weight: float = 1.0, mask_weight: float = 0.1, reference_rgb=(0.5, 0.5, 0.5),
-                 monitor: str = "val/loss", hull: bool = True, hull_dilate_px: int = 1):
+                 monitor: str = "val/loss", hull: bool = True, hull_dilate_px: int = 1,
+                 occupancy_weight: float = 0.0, occupancy_voxel: float = 0.02, occupancy_solid_weight: float = 0.3):
         super().__init__()
         self.save_hyperparameters(ignore=["encoder", "field", "renderer", "optimizer", "scheduler"])
         self.encoder, self.field, self.renderer = encoder, field, renderer
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.rgb_weight, self.mask_weight, self.monitor = float(rgb_weight), float(mask_weight), monitor
         self.use_hull, self.hull_dilate_px = bool(hull), int(hull_dilate_px)
+        self.occupancy_weight, self.occupancy_voxel = float(occupancy_weight), float(occupancy_voxel)
+        self.occupancy_solid_weight = float(occupancy_solid_weight)
         self.register_buffer("reference_rgb", torch.as_tensor(reference_rgb, dtype=torch.float32))
         self.val_psnr = PeakSignalNoiseRatio(data_range=1.0)
         self.val_psnr_const = PeakSignalNoiseRatio(data_range=1.0)
@@ -83,7 +115,12 @@ class PerceptionModule(L.LightningModule):
         acc = out["acc"].clamp(1e-5, 1 - 1e-5)
         mask = F.binary_cross_entropy(acc, fg)
         loss = self.rgb_weight * rgb + self.mask_weight * mask
-        return {"loss": loss, "rgb": rgb, "mask": mask}
+        terms = {"rgb": rgb, "mask": mask}
+        if self.occupancy_weight > 0:
+            terms["occupancy"] = occupancy_prior(out["sigma"], out["trans_after"], out["evaluated"],
+                                                 self.occupancy_voxel, self.occupancy_solid_weight)
+            loss = loss + self.occupancy_weight * terms["occupancy"]
+        return {"loss": loss, **terms}
 
     # ---- steps --------------------------------------------------------------------------
     def _origin(self, batch: dict, train: bool) -> str:

@@ -44,7 +44,8 @@ def composite(sigma: Tensor, rgb: Tensor, t: Tensor, far: Tensor, background: Te
 
     sigma (B, R, S) per metre; rgb (B, R, S, 3); t (B, R, S) sorted sample distances;
     far (B, R) exit distance; background (3,). Returns rgb (B, R, 3), acc (B, R),
-    depth (B, R) (expected hit distance given a hit; 0 for empty rays), weights (B, R, S).
+    depth (B, R) (expected hit distance given a hit; 0 for empty rays), weights (B, R, S)
+    and trans_after (B, R, S), the transmittance just past each sample.
     """
     sigma = clean_density(sigma, sigma_max)
     rgb = torch.nan_to_num(rgb, nan=0.0).clamp(0.0, 1.0)
@@ -56,7 +57,8 @@ def composite(sigma: Tensor, rgb: Tensor, t: Tensor, far: Tensor, background: Te
     acc = w.sum(-1)
     out_rgb = (w.unsqueeze(-1) * rgb).sum(-2) + (1.0 - acc).unsqueeze(-1) * background
     depth = (w * t).sum(-1) / acc.clamp(min=1e-6) * (acc > 1e-6)
-    return {"rgb": out_rgb, "acc": acc, "depth": depth, "weights": w}
+    return {"rgb": out_rgb, "acc": acc, "depth": depth, "weights": w,
+            "trans_after": torch.exp(-torch.cumsum(tau, -1))}
 
 
 def sample_pdf(bins: Tensor, weights: Tensor, n: int, deterministic: bool) -> Tensor:
@@ -98,15 +100,16 @@ class VolumeRenderer(nn.Module):
 
     def _query(self, field: nn.Module, views: SourceViews, o: Tensor, d: Tensor, t: Tensor,
                hull: MaskHull | None, hit: Tensor | None):
-        """Field at the samples t (B, R, S) -> sigma (B, R, S), rgb (B, R, S, 3).
+        """Field at the samples t (B, R, S) -> sigma (B, R, S), rgb (B, R, S, 3), evaluated (B, R, S).
 
-        With a hull only samples inside it are evaluated (per frame, compacted)."""
+        With a hull only samples inside it are evaluated (per frame, compacted); the
+        others get density 0 and ``evaluated`` False."""
         B, R, S = t.shape
         pts = (o.unsqueeze(-2) + t.unsqueeze(-1) * d.unsqueeze(-2)).reshape(B, R * S, 3)
         dirs = d.unsqueeze(-2).expand(B, R, S, 3).reshape(B, R * S, 3)
         if hull is None:
             sigma, rgb = field(pts, dirs, views)
-            return sigma.reshape(B, R, S), rgb.reshape(B, R, S, 3)
+            return sigma.reshape(B, R, S), rgb.reshape(B, R, S, 3), torch.ones_like(t, dtype=torch.bool)
         inside = hull.contains(pts) & hit.unsqueeze(-1).expand(B, R, S).reshape(B, R * S)
         sig_rows, rgb_rows = [], []
         for b in range(B):
@@ -118,11 +121,13 @@ class VolumeRenderer(nn.Module):
                 rgb_b = rgb_b.index_put((idx,), c_[0])
             sig_rows.append(sig_b)
             rgb_rows.append(rgb_b)
-        return torch.stack(sig_rows).reshape(B, R, S), torch.stack(rgb_rows).reshape(B, R, S, 3)
+        return (torch.stack(sig_rows).reshape(B, R, S), torch.stack(rgb_rows).reshape(B, R, S, 3),
+                inside.view(B, R, S))
 
     def forward(self, field: nn.Module, views: SourceViews, origins: Tensor, dirs: Tensor,
                 perturb: bool | None = None, hull: MaskHull | None = None) -> dict[str, Tensor]:
-        """origins, dirs (B, R, 3) -> rgb (B, R, 3), acc (B, R), depth (B, R), weights (B, R, S').
+        """origins, dirs (B, R, 3) -> rgb (B, R, 3), acc (B, R), depth (B, R), weights, sigma and
+        evaluated (B, R, S'), S' = n_samples + n_fine (the raw density the field gave each sample).
 
         ``perturb`` (default: ``self.training``) jitters samples inside their bins;
         ``hull`` restricts samples and field queries to the visual hull.
@@ -139,17 +144,19 @@ class VolumeRenderer(nn.Module):
         if perturb:
             u = u + (torch.rand_like(u) - 0.5) / S
         t = near.unsqueeze(-1) + (far - near).unsqueeze(-1) * u            # (B, R, S)
-        sigma, rgb = self._query(field, views, origins, dirs, t, hull, hit)
+        sigma, rgb, evaluated = self._query(field, views, origins, dirs, t, hull, hit)
         out = composite(sigma, rgb, t, far, self.background, self.sigma_max)
+        out["sigma"], out["evaluated"] = sigma, evaluated
         if self.n_fine > 0:
             edges = near.unsqueeze(-1) + (far - near).unsqueeze(-1) * torch.linspace(
                 0, 1, S + 1, device=origins.device, dtype=origins.dtype)
             t_f = sample_pdf(edges, out["weights"].detach(), self.n_fine, deterministic=not perturb).detach()
             t_all, order = torch.sort(torch.cat([t, t_f], -1), -1)
-            s_f, c_f = self._query(field, views, origins, dirs, t_f, hull, hit)
+            s_f, c_f, e_f = self._query(field, views, origins, dirs, t_f, hull, hit)
             sigma_all = torch.gather(torch.cat([sigma, s_f], -1), -1, order)
             rgb_all = torch.gather(torch.cat([rgb, c_f], -2), -2, order.unsqueeze(-1).expand(-1, -1, -1, 3))
             out = composite(sigma_all, rgb_all, t_all, far, self.background, self.sigma_max)
+            out["sigma"], out["evaluated"] = sigma_all, torch.gather(torch.cat([evaluated, e_f], -1), -1, order)
         return out
 
     @torch.no_grad()

@@ -109,7 +109,7 @@ def build_module(cfg: DictConfig, reference_rgb=(0.5, 0.5, 0.5)) -> PerceptionMo
     encoder, field, renderer = build_parts(cfg)
     return PerceptionModule(encoder, field, renderer, optimizer=instantiate(p.optimizer),
                             scheduler=instantiate(p.scheduler) if p.get("scheduler") else None,
-                            reference_rgb=reference_rgb, **p.module)
+                            reference_rgb=reference_rgb, occupancy_voxel=read_grid(cfg).voxel, **p.module)
 
 
 def build_datamodule(cfg: DictConfig, index: DatasetIndex) -> MultiViewDataModule:

@@ -29,8 +29,11 @@ def test_ablations_change_the_loss_and_the_radius(make_cfg):
     assert stage.build_module(base, sim).weights.spacing == 10.0
     assert stage.build_module(make_cfg(["ablation=no_spacing"]), sim).weights.spacing == 0.0
     assert stage.build_module(make_cfg(["ablation=emd"]), sim).weights.emd == 1.0
-    assert stage.radius_m(make_cfg(["ablation=delta_small"])) == pytest.approx(0.5 * delta_m(base.scenario))
-    assert stage.radius_m(make_cfg(["ablation=delta_large"])) == pytest.approx(1.5 * delta_m(base.scenario))
+    # The ablations scale whatever delta the scale uses (tiny doubles the paper's).
+    own = stage.radius_m(base)
+    assert own == pytest.approx(base.dynamics.graph.scale_delta_factor * delta_m(base.scenario))
+    assert stage.radius_m(make_cfg(["ablation=delta_small"])) == pytest.approx(0.5 * own)
+    assert stage.radius_m(make_cfg(["ablation=delta_large"])) == pytest.approx(1.5 * own)
     # An ablation changes the dynamics key, never the data.
     assert stage.dynamics_key(make_cfg(["ablation=no_spacing"]), "p") != stage.dynamics_key(base, "p")
 

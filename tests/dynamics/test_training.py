@@ -56,6 +56,14 @@ def test_short_run_writes_checkpoint_events_and_reuses_them(synthetic, scene):
     assert summary["avg_neighbours"] > 0
     events = list(Path(cfg.logger.save_dir).rglob("events.out.*"))
     assert events, "no tensorboard events written"
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tags = EventAccumulator(str(events[0].parent)).Reload().Tags()
+    assert "val/rollout" in tags["images"]
+    assert {"train/loss", "val/loss", "train/spacing", "val/avg_neighbours"} <= set(tags["scalars"])
+    # Per-material terms exist for the scene's materials only.
+    per_material = {t.split("chamfer_")[1] for t in tags["scalars"] if t.startswith("val/chamfer_")}
+    assert per_material == set(cfg.scenario.materials)
     # The checkpoint is self-contained: the evaluation's API rolls an episode out from it.
     model = load_dynamics(ckpt)
     assert model.materials == list(cfg.scenario.materials)
@@ -97,8 +105,8 @@ def test_copy_last_baseline_trains_nothing(synthetic):
 def test_learned_dynamics_beats_copy_last(toy_dataset, monkeypatch):
     """Tiny toy data (a plate drags a blob): the trained model's test rollouts are closer
     to the clouds than copying the last frame."""
-    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.epochs.fluid_pour=6",
-                               "dynamics.data.horizon=4"], T=16)
+    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.epochs.fluid_pour=4", "dynamics.data.horizon=4"],
+                              T=24, splits={"train": 8, "val": 1, "test": 2})
     monkeypatch.setattr(stage, "points_dir", lambda _cfg: points)
     summary = stage.run_dynamics(cfg)
     assert summary["test_chamfer"] < 0.8 * summary["copy_last_chamfer"], summary
