@@ -24,8 +24,8 @@ CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
 def run_stage(cfg: DictConfig, stage: str) -> dict:
     """Run one named stage and return its summary."""
     if stage == "generate":
-        from intphys.sim.generate import generate_dataset
-        return generate_dataset(cfg)
+        from intphys.sim.isolated import generate_isolated
+        return generate_isolated(cfg)
     if stage == "perception":
         from intphys.perception.stage import run_perception
         return run_perception(cfg)

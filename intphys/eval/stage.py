@@ -231,7 +231,7 @@ def stiff_cases(cfg, model, index, inputs, free, bounds) -> list[dict]:
 
 
 def fast_action_rollouts(cfg, roll, inputs, free) -> list:
-    from intphys.sim.generate import generate_dataset
+    from intphys.sim.isolated import generate_isolated
 
     fast = copy.deepcopy(cfg)  # a shallow DictConfig copy would share (and change) cfg.generate
     with open_dict(fast):
@@ -239,7 +239,7 @@ def fast_action_rollouts(cfg, roll, inputs, free) -> list:
         fast.scale.trajectories_per_setting = 1
         fast.scenario.settings = {k: cfg.scenario.settings[k] for k in cfg.eval.fast_actions_settings}
     try:
-        ds = DatasetIndex.load(generate_dataset(fast)["root"])
+        ds = DatasetIndex.load(generate_isolated(fast)["root"])
     except Exception as e:  # noqa: BLE001 - reported in the stability table, not fatal
         log.warning("fast-action episodes could not be generated: %s", e)
         return []
