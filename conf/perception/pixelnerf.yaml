@@ -18,8 +18,8 @@ field:
   combine_layer: 0             # average pixel features over views before the trunk (see field.py)
   n_freqs: 6
   n_dir_freqs: 2
-  density_scale: 50.0          # sigma [1/m] = softplus(raw + bias) * scale
-  density_bias: -4.0
+  density_scale: 1000.0        # sigma [1/m] = softplus(raw + bias) * scale: reaches 0.99 occupancy fast
+  density_bias: -6.9           # starts at sigma = 1/m (almost transparent)
 
 renderer:
   _target_: intphys.perception.renderer.VolumeRenderer
@@ -33,7 +33,7 @@ renderer:
 module:
   rgb_weight: 1.0
   mask_weight: 0.1             # opacity vs. mask BCE: a sharp density field (module.py says why)
-  occupancy_weight: 0.05       # one-voxel occupancy -> 0 before / 1 behind the surface (module.py)
+  occupancy_weight: 0.1        # one-voxel occupancy -> 0 before / 1 behind the surface (module.py)
   occupancy_solid_weight: 0.3
   hull: true                   # samples only inside the source masks' visual hull (renderer.py)
   hull_dilate_px: 1

@@ -78,7 +78,7 @@ class ConditionedField(nn.Module):
     """
 
     def __init__(self, latent_dim: int, bounds, width: int = 512, n_blocks: int = 5, combine_layer: int = 0,
-                 n_freqs: int = 6, n_dir_freqs: int = 2, density_scale: float = 50.0, density_bias: float = -4.0):
+                 n_freqs: int = 6, n_dir_freqs: int = 2, density_scale: float = 1000.0, density_bias: float = -6.9):
         super().__init__()
         if not 0 <= combine_layer <= n_blocks:
             raise ValueError(f"combine_layer={combine_layer}; allowed: 0..n_blocks={n_blocks}")
