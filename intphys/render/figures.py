@@ -1,6 +1,6 @@
 """The pictures in docs/simulation.md: the views of one frame per scene.
 
-    python -m intphys.render.figures [--scale small] [--frame 30] [--out docs/figures]
+    python -m intphys.render.figures [--scale small] [--frame 30] [--out docs/figures] [--setting env4]
 
 Generates the scene's dataset when it is not cached yet (same cache as ``run.py``).
 """
@@ -27,13 +27,18 @@ def main(argv=None) -> None:
     ap.add_argument("--episode", default="env4_0000")
     ap.add_argument("--out", default="docs/figures")
     ap.add_argument("--cache", default=".cache/intphys", help="cache root (as paths.cache_dir)")
+    ap.add_argument("--setting", default=None,
+                    help="simulate only this setting, one trajectory (a quick picture without the whole dataset)")
     args = ap.parse_args(argv)
     for scene in SCENES:
-        cfg = compose_config([f"scenario={scene}", f"scale={args.scale}"])
+        extra = ["scale.trajectories_per_setting=1"] if args.setting else []
+        cfg = compose_config([f"scenario={scene}", f"scale={args.scale}", *extra])
         cfg.paths.cache_dir = args.cache
+        if args.setting:
+            cfg.scenario.settings = {args.setting: cfg.scenario.settings[args.setting]}
         generate_dataset(cfg)
         ds = DatasetIndex.from_config(cfg)
-        path = ds.root / "episodes" / f"{args.episode}.h5"
+        path = ds.root / "episodes" / (f"{args.setting}_0000.h5" if args.setting else f"{args.episode}.h5")
         frame = min(args.frame, int(cfg.scale.frames) - 1)
         out = Path(args.out) / f"{scene}_{args.scale}_views.png"
         out.parent.mkdir(parents=True, exist_ok=True)
