@@ -18,7 +18,7 @@ perception:
   renderer:
     n_samples: 16
   optimizer:
-    lr: 3.0e-4
+    lr: 1.0e-3
   data:
     frames_per_batch: 2
     rays_per_frame: 128

@@ -62,6 +62,9 @@ def test_short_training_lowers_the_loss_and_writes_checkpoint_and_events(pour):
 
     with open_dict(pour):
         pour.perception.train.max_epochs = 4
+        # The tiny scale's 1e-3 is tuned to reach occupancy > 0.99 quickly for the point
+        # read-out; this test asks only that a short run lowers the validation loss.
+        pour.perception.optimizer.lr = 3.0e-4
     L.seed_everything(pour.seed, workers=True, verbose=False)
     dm = build_datamodule(pour, DatasetIndex.from_config(pour))
     dm.setup()
