@@ -21,7 +21,7 @@ from intphys.compose import compose_config
 from intphys.config import n_views
 from intphys.data.episode import write_episode
 from intphys.render.cameras import camera_rig
-from intphys.render.raycast import MultiViewRenderer
+from intphys.render.raycast import MultiViewRenderer, render_opacity
 from intphys.sim.generate import assemble_episode, make_engine
 from intphys.sim.scenes import build_setting, sample_episode
 
@@ -36,8 +36,9 @@ def bench(scenario: str, scale: str, setting: str, episodes: int) -> dict:
     engine = make_engine(cfg, spec)
     res = int(sc_scale.resolution)
     K, E = camera_rig(sc.cameras, n_views(sc_scale, sc), res)
-    renderer = MultiViewRenderer(K, E, res, res, list(sc.classes))
-    naive = [MultiViewRenderer(K[v:v + 1], E[v:v + 1], res, res, list(sc.classes)) for v in range(len(K))]
+    renderer = MultiViewRenderer(K, E, res, res, list(sc.classes), opacity=render_opacity(sc))
+    naive = [MultiViewRenderer(K[v:v + 1], E[v:v + 1], res, res, list(sc.classes), opacity=render_opacity(sc))
+             for v in range(len(K))]
     fps, render_ms, naive_ms, sizes = [], [], [], []
     for i in range(episodes):
         rng = np.random.default_rng(i)

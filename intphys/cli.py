@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import hydra
@@ -88,8 +89,33 @@ def pipeline_summary(cfg: DictConfig, r: dict) -> str:
     return "\n".join(lines)
 
 
+class _DropAdverts(logging.Filter):
+    """Drops Lightning's advertising tips (they say nothing about this run)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Tip:" not in record.getMessage()
+
+
+def tidy_library_logging() -> None:
+    """One copy of each Lightning message: its own console handlers go, Hydra's root
+    handlers (console + the run's log file) keep receiving them."""
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
+        logger = logging.getLogger(name)
+        for handler in list(logger.handlers):
+            logger.removeHandler(handler)
+        logger.propagate = True
+        logger.addFilter(_DropAdverts())
+    # Lightning logs through child loggers too; a filter on the root's handlers catches them.
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(_DropAdverts())
+    # Library-internal deprecation notices a user can do nothing about.
+    warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
+    warnings.filterwarnings("ignore", message=r".*Template mapper caching disabled.*")
+
+
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
 def hydra_main(cfg: DictConfig) -> None:
+    tidy_library_logging()
     try:
         run(cfg)
     except ConfigError as e:

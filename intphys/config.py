@@ -121,6 +121,11 @@ def validate_scenario(sc: DictConfig) -> None:
                 _require(isinstance(s[count_key], int) and s[count_key] >= (0 if count_key == "cubes" else 1),
                          f"scenario.settings.{name}.{count_key}", s[count_key], "a positive integer")
     _require(n_interp > 0, "scenario.settings", list(sc.settings), "at least one interpolate setting")
+    for name, a in ((sc.get("render") or {}).get("opacity") or {}).items():
+        _require(name in list(sc.classes)[1:], f"scenario.render.opacity.{name}", a,
+                 f"a key drawn from the scene's classes {list(sc.classes)[1:]}")
+        _require(isinstance(a, (int, float)) and 0 < a <= 1, f"scenario.render.opacity.{name}", a,
+                 "a number in (0, 1] (1 = opaque)")
     cams = sc.cameras
     _require(len(cams.elevations_deg) == len(cams.azimuths_deg), "scenario.cameras.azimuths_deg",
              list(cams.azimuths_deg), "as many entries as scenario.cameras.elevations_deg")

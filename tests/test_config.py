@@ -37,6 +37,8 @@ def test_unknown_scenario_names_the_available_options():
     ("generate.engine", "flex", "generate.engine='flex'"),
     ("scenario.fps_ratio", 0.0, "scenario.fps_ratio=0.0"),
     ("scenario.settings.env1.water", -5, "scenario.settings.env1.water=-5"),
+    ("scenario.render.opacity.source_container", 1.5, "scenario.render.opacity.source_container=1.5"),
+    ("scenario.render.opacity.lid", 0.5, "scenario.render.opacity.lid=0.5"),
 ])
 def test_bad_value_names_key_and_allowed(key, value, expect):
     cfg = compose_cfg()

@@ -71,5 +71,6 @@ readout:
   threshold: 0.99              # occupancy = 1 - exp(-sigma * voxel) > threshold
   carve: true                  # query the field only where the masks of all views allow
   dilate_px: 1
+  occluder_threshold: 0.99     # voxels this opaque hide what is behind them when labelling
   block: 65536                 # points per field call
   frames_per_encode: 8

@@ -27,7 +27,7 @@ perception:
     preload: true
     num_workers: 0
   train:
-    max_epochs: 6
+    max_epochs: 5               # 200 steps: about 3 minutes on 2 cores
     max_steps: -1
   readout:
     frames_per_encode: 16

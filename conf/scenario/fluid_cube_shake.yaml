@@ -42,6 +42,11 @@ fps_ratio: 0.10
 delta: 0.15
 d_min: 0.08
 bounds_m: [[-0.25, -0.45, 0.0], [0.65, 0.45, 0.4]]
+# Glass-like containers: opaque walls would hide the liquid inside from every view in
+# most frames (the paper picks its 6 views to minimise occlusion). Opacity of each
+# translucent class (1 = opaque); the mask shows the object seen through the glass.
+render:
+  opacity: {container: 0.4}
 cameras:
   target_m: [0.195, 0.0, 0.05]
   radius_m: 0.9

@@ -45,6 +45,11 @@ fps_ratio: 0.05
 delta: 0.2                      # neighbour radius, paper units
 d_min: 0.08                     # spacing-loss threshold, paper units
 bounds_m: [[-0.45, -0.45, 0.0], [0.45, 0.45, 0.8]]   # simulation domain
+# Glass-like containers: opaque walls would hide the liquid inside from every view in
+# most frames (the paper picks its 6 views to minimise occlusion). Opacity of each
+# translucent class (1 = opaque); the mask shows the object seen through the glass.
+render:
+  opacity: {source_container: 0.4, target_container: 0.4}
 cameras:
   target_m: [-0.03, 0.0, 0.25]
   radius_m: 0.95

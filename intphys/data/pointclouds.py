@@ -96,6 +96,12 @@ def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: S
             k = kind_of_class[c.astype(np.int64)]
             keep = k >= 0   # shape classes are dropped: their points come from the episode
             frames.append((p[keep].astype(np.float32), k[keep].astype(np.int64)))
+        empty = [t for t, (p, _) in enumerate(frames) if len(p) == 0]
+        if empty:
+            # Perception found nothing above its threshold there: windows starting at
+            # these frames are skipped, as targets they only count the shapes.
+            log.warning("episode %s: empty inferred point cloud at frame(s) %s (of %d) in %s",
+                        Path(episode_path).stem, empty[:20] + (["..."] if len(empty) > 20 else []), T, points_path)
         correspondence = False
     else:
         pos = ep.positions.astype(np.float32)
@@ -255,9 +261,12 @@ class PointCloudDataModule(L.LightningDataModule):
     def _loader(self, episodes, horizon: int, shuffle: bool) -> DataLoader:
         ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride)
         if len(ds) == 0:
-            raise CorruptEpisodeError(f"no {horizon}-step rollout windows with points at their start "
-                                      f"(frames: {[e.n_frames for e in episodes]}; "
-                                      f"points per episode: {[sum(len(p) for p, _ in e.frames) for e in episodes]})")
+            raise CorruptEpisodeError(
+                f"no {horizon}-step rollout windows with points at their start "
+                f"(frames: {[e.n_frames for e in episodes]}; "
+                f"points per episode: {[sum(len(p) for p, _ in e.frames) for e in episodes]}): "
+                "the inferred clouds are empty — train perception longer or lower perception.readout.threshold, "
+                "then rerun stage=points")
         g = torch.Generator().manual_seed(self.seed)
         return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate_rollouts,
                           num_workers=self.num_workers, generator=g if shuffle else None)

@@ -16,11 +16,14 @@ Per frame:
    sample interval of one voxel. Points with ``occ > threshold`` (paper 0.99, i.e.
    ``sigma > -ln(0.01) / s``) are kept.
 4. Labels (colour segmentation via the masks): a kept point is *visible* in a view when
-   it lies inside that image and no other kept voxel lies between it and the camera
-   (marched through the occupancy grid). Its class is the majority of the mask classes
-   at its pixel over the views where it is visible (ties: the lower class id).
-   Interior points visible in no view take the label of the nearest labelled point.
-   Background (0) votes are ignored; points without any vote are dropped.
+   it lies inside that image and no voxel of occupancy > ``occluder_threshold`` (0.99:
+   the kept voxels) lies between it and the camera (marched through the grid). Its class
+   is the majority of the mask classes at its pixel over the views where it is visible,
+   or over all views it falls inside when none sees it (interiors); ties go to the lower
+   class id. Background (0) votes are ignored; points without any vote are dropped.
+   (Measured on FluidPour at small scale: visible-first voting gave the fluid a
+   precision of 0.91 where plain all-view voting gave 0.33 — in the side views the
+   containers cover the fluid.)
 5. Subsampling: farthest point sampling per class with ``fpsample.bucket_fps_kdline_sampling``
    keeping ``max(1, round(ratio * n))`` of the n points of each class (start index 0, so
    reruns give the same cloud).
@@ -39,7 +42,6 @@ import fpsample
 import numpy as np
 import torch
 import torch.nn.functional as F
-from scipy.spatial import cKDTree
 from torch import Tensor, nn
 
 from intphys.perception.hull import dilate
@@ -124,10 +126,10 @@ def query_density(field: nn.Module, views: SourceViews, points: Tensor, block: i
 
 def visibility(kept: Tensor, occ_grid: Tensor, grid: Grid, cams: Tensor, inside: Tensor,
                step: float = 0.75, chunk: int = 4096) -> Tensor:
-    """Which views see each kept point unoccluded by other kept voxels.
+    """Which views see each kept point unoccluded by occupied voxels of the grid.
 
-    kept (K,) flat grid indices; occ_grid (G,) bool; cams (V, 3) camera centres;
-    inside (V, K) bool. Returns visible (V, K) bool.
+    kept (K,) flat grid indices; occ_grid (G,) bool occluders; cams (V, 3) camera
+    centres; inside (V, K) bool. Returns visible (V, K) bool.
     """
     n = grid.resolution
     pts = grid.points()[kept]                                          # (K, 3)
@@ -150,22 +152,18 @@ def visibility(kept: Tensor, occ_grid: Tensor, grid: Grid, cams: Tensor, inside:
     return out & inside
 
 
-def vote_labels(classes_at: Tensor, visible: Tensor, points: np.ndarray, n_classes: int) -> Tensor:
-    """Majority class over visible views; nearest labelled point for the rest.
+def vote_labels(classes_at: Tensor, visible: Tensor, inside: Tensor, n_classes: int) -> Tensor:
+    """Majority mask class over the views that see a point; over all views it falls
+    inside for points no view sees (interiors).
 
-    classes_at (V, K) mask class at each point's pixel; visible (V, K) bool; points (K, 3).
-    Returns labels (K,) long, 0 = no label (dropped).
+    classes_at (V, K) mask class at each point's pixel; visible, inside (V, K) bool.
+    Returns labels (K,) long, ties to the lower class id, 0 = no vote (dropped).
     """
-    votes = F.one_hot(classes_at.long(), n_classes) * visible.unsqueeze(-1)  # (V, K, C)
-    counts = votes.sum(0)
+    seen = visible.any(0, keepdim=True)
+    voters = torch.where(seen, visible, inside)                             # (V, K)
+    counts = (F.one_hot(classes_at.long(), n_classes) * voters.unsqueeze(-1)).sum(0)   # (K, C)
     counts[:, 0] = 0                                                        # background never wins
-    labels = torch.where(counts.max(-1).values > 0, counts.argmax(-1), torch.zeros_like(counts[:, 0]))
-    unlabelled = labels == 0
-    if unlabelled.any() and (~unlabelled).any():
-        tree = cKDTree(points[~unlabelled.numpy()])
-        _, nn_idx = tree.query(points[unlabelled.numpy()], k=1)
-        labels[unlabelled] = labels[~unlabelled][torch.from_numpy(np.asarray(nn_idx))]
-    return labels
+    return torch.where(counts.max(-1).values > 0, counts.argmax(-1), torch.zeros_like(counts[:, 0]))
 
 
 def fps_count(n: int, ratio: float) -> int:
@@ -187,11 +185,13 @@ def farthest_point_subsample(points: np.ndarray, ratio: float) -> np.ndarray:
 
 @dataclass
 class FrameCloud:
-    """One frame's read-out: points (K, 3), class_id (K,) uint8, and counters."""
+    """One frame's read-out: points (K, 3), class_id (K,) uint8, and counters; ``dense``
+    holds the labelled points before FPS (points, class_id) for evaluation."""
 
     points: np.ndarray
     class_id: np.ndarray
     stats: dict = field(default_factory=dict)
+    dense: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -208,6 +208,7 @@ class PointExtractor:
         dilate_px: mask dilation for carving.
         block: points per field call.
         frames_per_encode: frames whose views are encoded in one encoder call.
+        occluder_threshold: occupancy from which a voxel hides what lies behind it.
     """
 
     grid: Grid
@@ -219,6 +220,7 @@ class PointExtractor:
     dilate_px: int = 1
     block: int = 65536
     frames_per_encode: int = 8
+    occluder_threshold: float = 0.99
 
     def __post_init__(self):
         self.points = self.grid.points()
@@ -239,14 +241,17 @@ class PointExtractor:
             kept = idx[occ > self.threshold]
             stats = {"grid": int(len(self.points)), "carved": int(len(idx)), "occupied": int(len(kept))}
             if len(kept) == 0:
-                return FrameCloud(np.zeros((0, 3), np.float32), np.zeros(0, np.uint8), {**stats, "kept": 0})
+                empty = (np.zeros((0, 3), np.float32), np.zeros(0, np.uint8))
+                return FrameCloud(*empty, {**stats, "kept": 0}, dense=empty)
+            # Occluders: voxels the field makes at least half opaque (not only the kept
+            # ones): a shape the field renders but does not fill still hides what is behind.
             occ_grid = torch.zeros(len(self.points), dtype=torch.bool)
-            occ_grid[kept] = True
+            occ_grid[idx[occ > self.occluder_threshold]] = True
             inside = proj.inside[:, kept]
             vis = visibility(kept, occ_grid, self.grid, cams, inside)
             classes_at = torch.gather(masks.flatten(1), 1, proj.pix[:, kept])   # (V, K)
             pts = self.points[kept].numpy()
-            labels = vote_labels(classes_at, vis, pts, self.n_classes).numpy()
+            labels = vote_labels(classes_at, vis, inside, self.n_classes).numpy()
         out_p, out_c = [], []
         for c in self.classes:
             sel = np.nonzero(labels == c)[0]
@@ -254,7 +259,9 @@ class PointExtractor:
             out_p.append(pts[keep])
             out_c.append(np.full(len(keep), c, np.uint8))
         points = np.concatenate(out_p).astype(np.float32)
-        return FrameCloud(points, np.concatenate(out_c), {**stats, "kept": int(len(points))})
+        labelled = np.isin(labels, self.classes)
+        dense = (pts[labelled].astype(np.float32), labels[labelled].astype(np.uint8))
+        return FrameCloud(points, np.concatenate(out_c), {**stats, "kept": int(len(points))}, dense=dense)
 
     def episode(self, encoder: nn.Module, field_: nn.Module, images: np.ndarray, masks: np.ndarray,
                 K: np.ndarray, E: np.ndarray, device="cpu") -> list[FrameCloud]:

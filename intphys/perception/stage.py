@@ -35,7 +35,7 @@ from intphys.perception.encoder import EncoderWeightsError
 from intphys.perception.extract import Grid, PointExtractor
 from intphys.perception.module import PerceptionModule
 from intphys.perception.quality import chamfer_by_class
-from intphys.training import make_trainer, resume_checkpoint
+from intphys.training import make_trainer, resolve_accelerator, resume_checkpoint
 
 log = logging.getLogger("intphys.perception")
 DONE = "done.json"
@@ -189,15 +189,21 @@ def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:
     return PointExtractor(grid=read_grid(cfg), classes=tuple(range(1, len(classes))), n_classes=len(classes),
                           fps_ratio=float(cfg.scenario.fps_ratio), threshold=float(r.threshold),
                           carve=bool(r.carve), dilate_px=int(r.dilate_px), block=int(r.block),
-                          frames_per_encode=int(r.frames_per_encode))
+                          frames_per_encode=int(r.frames_per_encode),
+                          occluder_threshold=float(r.occluder_threshold))
 
 
-def _points_file_ok(path: Path, checkpoint: str) -> bool:
+def checkpoint_stamp(checkpoint: str) -> str:
+    """Path plus modification time: a retrained model under the same key is a new model."""
+    return f"{checkpoint}@{Path(checkpoint).stat().st_mtime_ns}"
+
+
+def _points_file_ok(path: Path, stamp: str) -> bool:
     if not path.exists():
         return False
     try:
         with h5py.File(path, "r") as f:
-            return bool(f.attrs.get("complete", False)) and f.attrs.get("checkpoint") == checkpoint
+            return bool(f.attrs.get("complete", False)) and f.attrs.get("checkpoint_stamp") == stamp
     except OSError:
         return False
 
@@ -206,29 +212,36 @@ def run_points(cfg: DictConfig) -> dict:
     """Read labelled point clouds for every frame of every episode (all splits); Chamfer vs. particles."""
     index = DatasetIndex.from_config(cfg)
     encoder, field, ckpt = load_trained(cfg)
+    device = "cuda" if resolve_accelerator(str(cfg.device)) == "gpu" else "cpu"
+    encoder, field = encoder.to(device), field.to(device)
     out_dir = points_dir(cfg)
     out_dir.mkdir(parents=True, exist_ok=True)
     extractor = make_extractor(cfg, index)
     classes = index.classes
     pkey = points_key(cfg)
+    stamp = checkpoint_stamp(ckpt)
     n_frames, n_extracted, empty, extract_time = 0, 0, 0, 0.0
     chamfer: dict[str, dict[str, list[float]]] = {}
+    dense_chamfer: dict[str, dict[str, list[float]]] = {}
     skipped: dict[str, dict[str, int]] = {}
     for split in SPLIT_NAMES:
         for path in index.episode_paths(split):
             target = out_dir / path.name
             ep = read_episode(path)
-            if _points_file_ok(target, ckpt):
+            if _points_file_ok(target, stamp):
                 clouds, _ = read_point_clouds(target)
             else:
                 t0 = time.perf_counter()
-                frames = extractor.episode(encoder, field, ep.images, ep.masks, ep.intrinsics, ep.extrinsics)
+                frames = extractor.episode(encoder, field, ep.images, ep.masks, ep.intrinsics, ep.extrinsics,
+                                           device=device)
                 extract_time += time.perf_counter() - t0
                 n_extracted += len(frames)
                 clouds = [(fc.points, fc.class_id) for fc in frames]
+                for name, v in chamfer_by_class([fc.dense for fc in frames], ep, classes, extractor.grid)[0].items():
+                    dense_chamfer.setdefault(split, {}).setdefault(name, []).extend(v)
                 write_point_clouds(target, clouds, {
                     "episode": path.stem, "split": split, "perception_key": perception_key(cfg),
-                    "points_key": pkey, "checkpoint": ckpt, "classes": classes,
+                    "points_key": pkey, "checkpoint": ckpt, "checkpoint_stamp": stamp, "classes": classes,
                     "threshold": extractor.threshold, "occupancy": "1 - exp(-sigma * voxel)",
                     "voxel_m": extractor.grid.voxel, "grid_resolution": extractor.grid.resolution,
                     "fps_ratio": extractor.fps_ratio, "carved": extractor.carve})
@@ -247,6 +260,8 @@ def run_points(cfg: DictConfig) -> dict:
                "time_per_frame_s": extract_time / n_extracted if n_extracted else None,
                "n_frames": n_frames, "n_extracted": n_extracted, "empty_frames": empty,
                "chamfer": chamfer_mean, "chamfer_skipped_frames": skipped,
+               "chamfer_before_fps": {s: {c: float(np.mean(v)) for c, v in d.items() if v}
+                                      for s, d in dense_chamfer.items()},
                "chamfer_definition": "0.5 * (mean nearest distance both ways), metres, truth cropped to the grid"}
     write_json_atomic(out_dir / "summary.json", summary)
     tpf = summary["time_per_frame_s"]

@@ -3,6 +3,15 @@
 Particles are drawn as small icospheres, objects as box meshes. Every class gets a
 distinct colour with Lambert shading, so the images carry the "colour segmentation"
 the paper assumes; the mask gives each pixel's class id (0 = background/table).
+
+Translucent classes (the scenario's ``render.opacity``, e.g. glass-like containers):
+opaque containers hide the liquid inside them from every view in most frames, so the
+perception could never see it. A pixel whose first hit is translucent shows
+``opacity * its shaded colour + (1 - opacity) * what the opaque scene shows behind it``
+(one layer: the far wall of the same container is not drawn again), and its mask is the
+class seen *through* it when that is an object (liquid, cube), else the translucent
+class itself. Depth is that of the first hit.
+
 Glossary: V views, H x W pixels, N particles.
 """
 
@@ -67,14 +76,32 @@ def table_mesh(half_extent: float = 2.0) -> Mesh:
     return Mesh(0, v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32))
 
 
+def render_opacity(scenario) -> dict[str, float]:
+    """The scenario's ``render.opacity`` as {class name: opacity}; {} = everything opaque."""
+    r = scenario.get("render") or {}
+    return {str(k): float(v) for k, v in (r.get("opacity") or {}).items()}
+
+
 class MultiViewRenderer:
     """Renders RGB (V, H, W, 3) uint8, mask (V, H, W) uint8 and depth (V, H, W) float32.
 
     Rays of the fixed cameras are computed once; each frame builds one BVH.
     """
 
-    def __init__(self, K: np.ndarray, E: np.ndarray, width: int, height: int, class_names: list[str]):
+    def __init__(self, K: np.ndarray, E: np.ndarray, width: int, height: int, class_names: list[str],
+                 opacity: dict[str, float] | None = None):
         self.K, self.E, self.W, self.H = K, E, width, height
+        opacity = dict(opacity or {})
+        unknown = sorted(set(opacity) - set(class_names[1:]))
+        if unknown:
+            raise ValueError(f"render.opacity names {unknown}; allowed: the scene's classes {class_names[1:]}")
+        bad = {k: v for k, v in opacity.items() if not 0.0 < float(v) <= 1.0}
+        if bad:
+            raise ValueError(f"render.opacity values {bad}; allowed: numbers in (0, 1]")
+        # Per class id: opacity in (0, 1]; 1 = opaque (the default for every class).
+        self.opacity = np.ones(len(class_names), dtype=np.float32)
+        for name, a in opacity.items():
+            self.opacity[class_names.index(name)] = float(a)
         rays = []
         for k, e in zip(K, E):
             rays.append(o3d.t.geometry.RaycastingScene.create_rays_pinhole(
@@ -85,7 +112,9 @@ class MultiViewRenderer:
                                 dtype=np.float32)
         self.table = table_mesh()
 
-    def render(self, meshes: list[Mesh]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _cast(self, meshes: list[Mesh]) -> dict[str, np.ndarray]:
+        """First hits of all rays against ``meshes`` (+ the table): t (V, H, W), class (V, H, W)
+        uint8 (0 for a miss), normals (V, H, W, 3), miss (V, H, W) bool."""
         scene = o3d.t.geometry.RaycastingScene()
         geom_class = []
         for m in [self.table, *meshes]:
@@ -97,21 +126,37 @@ class MultiViewRenderer:
         hit = scene.cast_rays(o3d.core.Tensor(self.rays), nthreads=0)
         t = hit["t_hit"].numpy()
         gid = hit["geometry_ids"].numpy().astype(np.int64)
-        normals = hit["primitive_normals"].numpy()
         miss = ~np.isfinite(t)
         gid = np.where(miss, len(geom_class) - 1, gid)
-        mask = geom_class[gid]
-        is_table = (gid == 0) & ~miss
-        # Lambert shading with a two-sided normal (faces of icospheres/boxes point outwards).
+        return {"t": t, "class": geom_class[gid], "table": (gid == 0) & ~miss,
+                "normals": hit["primitive_normals"].numpy(), "miss": miss}
+
+    def _shade(self, hit: dict[str, np.ndarray]) -> np.ndarray:
+        """Colour (V, H, W, 3) float of first hits: class colour, Lambert shading, table checker."""
         d = self.rays[..., 3:]
-        n = normals * np.where((normals * d).sum(-1, keepdims=True) > 0, -1.0, 1.0)
+        # Lambert shading with a two-sided normal (faces of icospheres/boxes point outwards).
+        n = hit["normals"] * np.where((hit["normals"] * d).sum(-1, keepdims=True) > 0, -1.0, 1.0)
         shade = 0.45 + 0.55 * np.clip(n @ LIGHT_DIR, 0.0, 1.0)
-        base = self.colours[mask]
+        base = self.colours[hit["class"]]
         # A faint checker on the table gives the NeRF texture to triangulate against.
-        pts = self.rays[..., :3] + np.where(miss, 0, t)[..., None] * d
+        pts = self.rays[..., :3] + np.where(hit["miss"], 0, hit["t"])[..., None] * d
         checker = ((np.floor(pts[..., 0] / 0.05) + np.floor(pts[..., 1] / 0.05)) % 2) * 18.0
-        base = np.where(is_table[..., None], base + checker[..., None], base)
-        rgb = np.where(miss[..., None], SKY_COLOUR, base * shade[..., None])
+        base = np.where(hit["table"][..., None], base + checker[..., None], base)
+        return np.where(hit["miss"][..., None], SKY_COLOUR, base * shade[..., None])
+
+    def render(self, meshes: list[Mesh]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        first = self._cast(meshes)
+        rgb, mask = self._shade(first), first["class"]
+        alpha = self.opacity[mask]                                        # (V, H, W)
+        see_through = alpha < 1.0
+        if see_through.any():
+            behind = self._cast([m for m in meshes if self.opacity[m.class_id] >= 1.0])
+            rgb = np.where(see_through[..., None],
+                           alpha[..., None] * rgb + (1.0 - alpha[..., None]) * self._shade(behind), rgb)
+            # Objects seen through the glass keep their class; the table behind it does not.
+            mask = np.where(see_through & (behind["class"] > 0), behind["class"], mask)
+        d = self.rays[..., 3:]
+        pts = self.rays[..., :3] + np.where(first["miss"], 0, first["t"])[..., None] * d
         cam_z = np.einsum("vj,vhwj->vhw", self.E[:, 2, :3], pts) + self.E[:, None, None, 2, 3]
-        depth = np.where(miss, 0.0, cam_z).astype(np.float32)
+        depth = np.where(first["miss"], 0.0, cam_z).astype(np.float32)
         return np.clip(rgb, 0, 255).astype(np.uint8), mask, depth

@@ -22,7 +22,7 @@ from intphys.config import n_views
 from intphys.data.dataset import dataset_root, generation_key, write_json_atomic
 from intphys.data.episode import CorruptEpisodeError, Episode, read_attrs, write_episode
 from intphys.render.cameras import camera_rig
-from intphys.render.raycast import MultiViewRenderer, boxes_mesh, spheres_mesh
+from intphys.render.raycast import MultiViewRenderer, boxes_mesh, render_opacity, spheres_mesh
 from intphys.sim.geometry import cube_points, quat_to_matrix, sample_box_surfaces, transform
 from intphys.sim.scenes import SettingSpec, build_setting, sample_episode, shape_poses
 from intphys.sim.stability import check_episode
@@ -128,7 +128,8 @@ def generate_dataset(cfg: DictConfig) -> dict:
     ep_dir.mkdir(parents=True, exist_ok=True)
     T = int(scale.frames)
     K, E = camera_rig(sc.cameras, n_views(scale, sc), int(scale.resolution))
-    renderer = MultiViewRenderer(K, E, int(scale.resolution), int(scale.resolution), list(sc.classes))
+    renderer = MultiViewRenderer(K, E, int(scale.resolution), int(scale.resolution), list(sc.classes),
+                                 opacity=render_opacity(sc))
     outcomes: list[EpisodeOutcome] = []
     settings_meta = {}
     n_total = len(sc.settings) * int(scale.trajectories_per_setting)

@@ -76,3 +76,31 @@ def test_velocity_scale_ignores_static_shapes(toy_dataset):
     # The toy's first shape moves by diff(action) along x each frame; the second stands still.
     steps = np.concatenate([np.diff(e.actions[:, 0]) for e in dm.episodes("train")])
     assert scale == pytest.approx(float(np.sqrt((steps ** 2).mean())), rel=1e-4)
+
+
+def test_empty_frames_are_skipped_with_a_warning_naming_them(toy_dataset, caplog):
+    cfg, points = toy_dataset(["scenario=fluid_pour"], T=10)
+    path = points / "train_0001.h5"
+    clouds, attrs = read_point_clouds(path)
+    for t in (0, 4):
+        clouds[t] = (np.zeros((0, 3), np.float32), np.zeros(0, np.uint8))
+    write_point_clouds(path, clouds, attrs)
+    with caplog.at_level("WARNING"):
+        _, dm = datamodule(cfg, points)
+    assert any("train_0001" in r.message and "[0, 4]" in r.message for r in caplog.records)
+    ds = dm.train_dataloader().dataset
+    H = cfg.dynamics.data.horizon
+    starts = [t0 for e, t0 in ds.items if dm.episodes("train")[e].name == "train_0001"]
+    assert 0 not in starts and 4 not in starts and len(starts) == len(range(0, 10 - H)) - 2
+    batch = next(iter(dm.train_dataloader()))            # empty targets still batch
+    assert all(t["pos"].shape[1] == 3 for t in batch["targets"])
+
+
+def test_all_empty_clouds_say_what_to_do(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_pour"], T=8)
+    for path in points.glob("*.h5"):
+        clouds, attrs = read_point_clouds(path)
+        write_point_clouds(path, [(np.zeros((0, 3), np.float32), np.zeros(0, np.uint8))] * len(clouds), attrs)
+    _, dm = datamodule(cfg, points)
+    with pytest.raises(CorruptEpisodeError, match="train perception longer"):
+        dm.train_dataloader()
