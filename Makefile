@@ -17,6 +17,10 @@ test: setup
 bench: setup
 	$(PY) -m benchmarks.bench_generate $(ARGS)
 
-# Pictures in docs/ (each made by a command; see docs/simulation.md).
+# Pictures in docs/ (each made by a command; see docs/simulation.md, docs/perception.md).
 docs-figures: setup
 	$(PY) -m intphys.render.figures
+	for sc in fluid_pour fluid_cube_shake granular_push; do \
+	  for st in generate perception points; do $(PY) run.py stage=$$st scenario=$$sc || exit 1; done; \
+	  $(PY) -m intphys.perception.figures scenario=$$sc || exit 1; \
+	done

@@ -1,6 +1,7 @@
 """Time of one dynamics rollout step (graph build + features + network) on the CPU.
 
     python -m benchmarks.bench_dynamics [--sizes 300 700 2000 5000] [--repeats 15] [--threads 2] [--compile]
+    python -m benchmarks.bench_dynamics --profile 300 --threads 1     # where the default step's time goes
 
 A synthetic FluidPour-like scene: 80 % of the nodes are free points in a cube whose
 density gives about 25 neighbours within delta (the paper's 20-30), 20 % are shape points
@@ -9,7 +10,7 @@ Prints, per size, the median over ``--repeats`` runs of: the graph build alone; 
 whole step with both exact speed-ups (split edge linear + edge encoding once, "step");
 the whole step with each speed-up switched off (ratio to "step" in brackets); with
 encoders ending linear so W_e folds into Q_e ("linear_end", another architecture); and
-"step" with a bfloat16 network ("bf16"); with ``--compile``, "step" with
+"step" with a bfloat16 network ("bf16"), and both ("linear_end_bf16"); with ``--compile``, "step" with
 ``torch.compile(network, dynamic=True)`` ("compiled"). Timings are inference (no
 gradient). Shared machines: the load average is printed with the table.
 """
@@ -100,9 +101,9 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
         sim = make_simulator(switches)
         step = partial(sim.step, sim.init_state(free, zeros, zeros), window, sb, 1)
         row[name] = median_time(step, repeats)
-        if name == "default":
-            sim.bf16 = True
-            row["bf16"] = median_time(step, repeats)
+        if name in ("default", "linear_end"):
+            sim.bf16 = True          # bfloat16 network (AMX / AVX-512 BF16 where the CPU has them)
+            row["bf16" if name == "default" else "linear_end_bf16"] = median_time(step, repeats)
     if compile_network:
         sim = compiled_simulator()
         row["compiled"] = median_time(partial(sim.step, sim.init_state(free, zeros, zeros), window, sb, 1), repeats)
@@ -113,19 +114,42 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
     return row
 
 
+@torch.no_grad()
+def profile_step(n_nodes: int, steps: int = 10) -> None:
+    """Print torch.profiler's table (self CPU time per operator) for ``steps`` default steps."""
+    from torch.profiler import ProfilerActivity, profile
+
+    free, window = make_scene(n_nodes)
+    zeros = torch.zeros(len(free), dtype=torch.long)
+    sim = make_simulator({})
+    step = partial(sim.step, sim.init_state(free, zeros, zeros), window, torch.zeros(window.shape[1], dtype=torch.long), 1)
+    for _ in range(3):
+        step()
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(steps):
+            step()
+    print(f"default step, {n_nodes} nodes, {steps} steps, {torch.get_num_threads()} threads")
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=12))
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[300, 700, 2000, 5000])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     ap.add_argument("--compile", action="store_true", help="add a torch.compile column (compiles once)")
+    ap.add_argument("--profile", type=int, default=None, metavar="NODES",
+                    help="instead of the table: profile the default step at NODES nodes")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.profile:
+        profile_step(args.profile)
+        return
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
           f"load average {load:.2f}, median of {args.repeats}")
-    cols = ["no_split", "no_cache", "neither", "linear_end", "bf16"] + (["compiled"] if args.compile else [])
+    cols = ["no_split", "no_cache", "neither", "linear_end", "bf16", "linear_end_bf16"] + (["compiled"] if args.compile else [])
     print("| nodes | edges | avg neighbours | graph (ms) | step (ms) | "
           + " | ".join(f"{c} (ms, x step)" for c in cols) + " |")
     print("|" + "---|" * (5 + len(cols)))

@@ -30,7 +30,7 @@ generate:
   checks:
     max_speed_m_s: 8.0     # exploding steps fling particles at 100+ m/s; free fall here < 4
     wall_tolerance: 0.02   # share of particles pressed against the simulation box
-    escape_tolerance: 0.02 # share outside the scene bounds at the end
+    escape_tolerance: 0.02 # share more than half a particle outside the scene bounds at the end
     leak_tolerance: 0.03   # share inside a container's walls
 
 paths:

@@ -3,8 +3,9 @@
     python -m experiments.collect multirun/fluid_pour/small/2026-12-13_20-00-00 [--out DIR]
 
 Reads every job's ``eval/metrics.json`` and ``.hydra/overrides.yaml``; writes
-``tradeoff.md`` (one row per job and split), ``tradeoff.csv`` and ``tradeoff.png``
-(error against learned run time per step, one point per job and split).
+``tradeoff.md`` (one row per job and split), ``tradeoff.csv`` and, per scene in the
+sweep, ``tradeoff_<scenario>.png`` (error against learned run time per step, one point
+per job and split; the engine's time per frame as a reference line).
 """
 
 from __future__ import annotations
@@ -21,7 +22,11 @@ from intphys.eval.plots import error_vs_runtime
 
 def load_jobs(root: Path) -> list[dict]:
     jobs = []
-    for metrics_path in sorted(root.glob("*/eval/metrics.json")):
+    def job_order(path: Path):
+        name = path.parent.parent.name          # Hydra numbers jobs 0, 1, ..., 10: not "10" < "2"
+        return (0, int(name), "") if name.isdigit() else (1, 0, name)
+
+    for metrics_path in sorted(root.glob("*/eval/metrics.json"), key=job_order):
         job = metrics_path.parent.parent
         ov_path = job / ".hydra" / "overrides.yaml"
         overrides = yaml.safe_load(ov_path.read_text()) if ov_path.exists() else []
@@ -62,12 +67,16 @@ def main(argv=None) -> None:
         lines.append(f"| {j['job']} | {j['overrides']} | {j['split']} | {j['chamfer']:.4f} | {j['emd']:.4f} | "
                      f"{j['copy_last']:.4f} | {j['time_per_step_s']:.5f} | {nb} |")
     (out / "tradeoff.md").write_text("\n".join(lines) + "\n")
-    engine = next((j["engine_per_frame_s"] for j in jobs if j["engine_per_frame_s"]), None)
-    pts = [{"label": f"{j['job']}:{j['split'][:4]}", "time_s": j["time_per_step_s"], "error": j["chamfer"]}
-           for j in jobs]
-    error_vs_runtime(pts, f"{jobs[0]['scenario']}: error against run time", out / "tradeoff.png", engine)
+    plots = []
+    for scenario in sorted({j["scenario"] for j in jobs}):
+        mine = [j for j in jobs if j["scenario"] == scenario]
+        engine = next((j["engine_per_frame_s"] for j in mine if j["engine_per_frame_s"]), None)
+        pts = [{"label": f"{j['job']}:{j['split'][:4]}", "time_s": j["time_per_step_s"], "error": j["chamfer"]}
+               for j in mine]
+        plots.append(out / f"tradeoff_{scenario}.png")
+        error_vs_runtime(pts, f"{scenario}: error against run time", plots[-1], engine)
     print("\n".join(lines))
-    print(f"\nwrote {out / 'tradeoff.md'}, {out / 'tradeoff.csv'}, {out / 'tradeoff.png'}")
+    print(f"\nwrote {out / 'tradeoff.md'}, {out / 'tradeoff.csv'}, " + ", ".join(map(str, plots)))
 
 
 if __name__ == "__main__":

@@ -82,8 +82,7 @@ def pipeline_summary(cfg: DictConfig, r: dict) -> str:
                  f"{_fmt(t.get('engine_per_frame_s'), '.4f')} s/frame: speed-up "
                  f"{_fmt(t.get('speedup_vs_engine'), '.1f')}x")
     for row in ev.get("stability", []):
-        if "finite" in row:
-            lines.append(f"stiff case {row['case']:<13} finite={row['finite']} bounded={row['bounded']}")
+        lines.append(f"stiff case {row['case']:<13} finite={row['finite']} bounded={row['bounded']}")
     if "report" in ev:
         lines.append(f"report: {ev['report']}")
     return "\n".join(lines)
@@ -93,21 +92,28 @@ class _DropAdverts(logging.Filter):
     """Drops Lightning's advertising tips (they say nothing about this run)."""
 
     def filter(self, record: logging.LogRecord) -> bool:
-        return "Tip:" not in record.getMessage()
+        return not (record.name.startswith("lightning") and "Tip:" in record.getMessage())
+
+
+def _add_filter_once(target) -> None:
+    if not any(isinstance(f, _DropAdverts) for f in target.filters):   # multirun: once per process
+        target.addFilter(_DropAdverts())
 
 
 def tidy_library_logging() -> None:
     """One copy of each Lightning message: its own console handlers go, Hydra's root
     handlers (console + the run's log file) keep receiving them."""
+    import lightning.pytorch  # noqa: F401 - its import adds the console handler removed here
+
     for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
         logger = logging.getLogger(name)
         for handler in list(logger.handlers):
             logger.removeHandler(handler)
         logger.propagate = True
-        logger.addFilter(_DropAdverts())
+        _add_filter_once(logger)
     # Lightning logs through child loggers too; a filter on the root's handlers catches them.
     for handler in logging.getLogger().handlers:
-        handler.addFilter(_DropAdverts())
+        _add_filter_once(handler)
     # Library-internal deprecation notices a user can do nothing about.
     warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
     warnings.filterwarnings("ignore", message=r".*Template mapper caching disabled.*")

@@ -28,7 +28,9 @@ def test_stage_all_at_tiny_scale(tmp_path, genesis_cache):
         assert metrics["methods"]["learned"][split]["chamfer_mean"] > 0
     t = metrics["timings"]
     assert t["dynamics_per_step_s"] > 0 and t["engine_per_frame_s"] > 0 and t["speedup_vs_engine"] > 0
-    assert {r["case"] for r in metrics["stability"]} >= {"long_horizon", "dense_cloud", "sparse_cloud"}
+    cases = {r["case"]: r for r in metrics["stability"]}
+    assert set(cases) >= {"long_horizon", "dense_cloud", "sparse_cloud", "extrapolate"}
+    assert all(r["finite"] for r in cases.values()), cases
     assert (out / "eval" / "report.md").read_text().startswith("# Evaluation: fluid_pour")
     assert (out / "eval" / "metrics.csv").exists() and (out / "eval" / "error_vs_runtime.png").exists()
     assert list((out / "eval").glob("rollout_test_*.gif"))

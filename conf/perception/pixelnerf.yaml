@@ -71,6 +71,10 @@ readout:
   threshold: 0.99              # occupancy = 1 - exp(-sigma * voxel) > threshold
   carve: true                  # query the field only where the masks of all views allow
   dilate_px: 1
-  occluder_threshold: 0.99     # voxels this opaque hide what is behind them when labelling
+  occluder_threshold: 0.99     # voxels this opaque hide what is behind them when labelling (any scale)
+  # Views a grid point must fall inside: a point in one image only is carved by one
+  # silhouette (an unbounded cone); at small scale 2 cut the FPS-thinned error of the
+  # cubes and grains 3-4x (docs/perception.md).
+  min_views: 2
   block: 65536                 # points per field call
   frames_per_encode: 8

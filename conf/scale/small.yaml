@@ -31,6 +31,11 @@ perception:
     max_steps: -1
   readout:
     frames_per_encode: 16
+    # A 3-minute NeRF is less sharp than the paper's: at 0.99 GranularPush had 27 empty
+    # frames. On the validation split 0.9 lowered the FPS-thinned Chamfer error of every
+    # free material (fluid_pour 0.053 -> 0.048 m, fluid_cube_shake fluid 0.119 -> 0.106,
+    # cube 0.084 -> 0.083, granular_push 0.228 -> 0.103; the sweep: docs/perception.md).
+    threshold: 0.9
 dynamics:
   graph:
     # Coarser scales have fewer, coarser points: the paper's delta would leave most points

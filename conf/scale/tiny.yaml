@@ -30,6 +30,8 @@ perception:
   train:
     max_epochs: 2
     max_steps: -1
+  readout:
+    threshold: 0.9              # a few-step NeRF: as at small scale (conf/scale/small.yaml)
 dynamics:
   graph:
     # Coarser scales have fewer, coarser points: the paper's delta would leave most points

@@ -98,9 +98,9 @@ def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: S
             frames.append((p[keep].astype(np.float32), k[keep].astype(np.int64)))
         empty = [t for t, (p, _) in enumerate(frames) if len(p) == 0]
         if empty:
-            # Perception found nothing above its threshold there: windows starting at
-            # these frames are skipped, as targets they only count the shapes.
-            log.warning("episode %s: empty inferred point cloud at frame(s) %s (of %d) in %s",
+            # No free-material point was read out there: windows starting at these
+            # frames are skipped; as targets they add no Chamfer term (losses.py).
+            log.warning("episode %s: no free-material points in the inferred cloud at frame(s) %s (of %d) in %s",
                         Path(episode_path).stem, empty[:20] + (["..."] if len(empty) > 20 else []), T, points_path)
         correspondence = False
     else:
@@ -261,12 +261,16 @@ class PointCloudDataModule(L.LightningDataModule):
     def _loader(self, episodes, horizon: int, shuffle: bool) -> DataLoader:
         ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride)
         if len(ds) == 0:
-            raise CorruptEpisodeError(
-                f"no {horizon}-step rollout windows with points at their start "
-                f"(frames: {[e.n_frames for e in episodes]}; "
-                f"points per episode: {[sum(len(p) for p, _ in e.frames) for e in episodes]}): "
-                "the inferred clouds are empty — train perception longer or lower perception.readout.threshold, "
-                "then rerun stage=points")
+            frames = [e.n_frames for e in episodes]
+            what = f"no {horizon}-step rollout windows with points at their start (frames: {frames}; " \
+                   f"points per episode: {[sum(len(p) for p, _ in e.frames) for e in episodes]}): "
+            if all(n <= horizon for n in frames):
+                raise CorruptEpisodeError(what + f"the episodes are too short for dynamics.data.horizon={horizon}")
+            if self.source == "inferred":
+                raise CorruptEpisodeError(what + "the inferred clouds hold no free-material points — train "
+                                          "perception longer or lower perception.readout.threshold, then rerun "
+                                          "stage=points")
+            raise CorruptEpisodeError(what + "the episodes hold no particles of the scene's materials")
         g = torch.Generator().manual_seed(self.seed)
         return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate_rollouts,
                           num_workers=self.num_workers, generator=g if shuffle else None)

@@ -123,7 +123,14 @@ def run_evaluate(cfg: DictConfig) -> dict:
         for m in METHODS:
             results[m][split] = aggregate(per_method[m])
         perception_err[split] = {k: float(np.mean(v)) for k, v in perc.items() if v}
-    stiff = stiff_cases(cfg, model, index, stiff_inputs, free, bounds) if ev.stiff_cases else []
+    stiff = stiff_cases(cfg, model, stiff_inputs, free, bounds) if ev.stiff_cases else []
+    extra = results["learned"].get("extrapolate", {})
+    if ev.stiff_cases and extra.get("episodes"):
+        # The extrapolate setting (more liquid / grains than any training setting) is a
+        # stiff case too: its health comes from the split's own rollouts.
+        stiff.append({"case": "extrapolate", "episodes": extra["episodes"], "finite": extra["finite"],
+                      "bounded": extra["clamped"] == 0, "chamfer": extra["chamfer_mean"],
+                      "note": "all extrapolate episodes; Chamfer as in the rollout error table"})
     perception = _stage_json(perception_dir(cfg) / "done.json")
     points = _stage_json(pts_dir / "summary.json") if pts_dir else {}
     engine_step = statistics.median(engine_times) if engine_times else None
@@ -185,7 +192,7 @@ def aggregate(rs: list) -> dict:
     return out
 
 
-def stiff_cases(cfg, model, index, inputs, free, bounds) -> list[dict]:
+def stiff_cases(cfg, model, inputs, free, bounds) -> list[dict]:
     """The stiff/extreme cases; each: finite, bounded, error (mean Chamfer)."""
     ev = cfg.eval
     rows = []
@@ -224,9 +231,6 @@ def stiff_cases(cfg, model, index, inputs, free, bounds) -> list[dict]:
         rs = fast_action_rollouts(cfg, roll, inputs, free)
         record("fast_actions", rs, "episodes generated with actions 2x as fast; start from simulator "
                                    "particles thinned (FPS) to the inferred cloud size")
-    ex = [r for r in (index.episode_names("extrapolate") or [])]
-    if ex:
-        rows.append({"case": "extrapolate", "episodes": len(ex), "note": "see the extrapolate split above"})
     return rows
 
 

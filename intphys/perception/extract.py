@@ -6,8 +6,8 @@ Per frame:
    voxel size ``s = extent / resolution``.
 2. Carving (space carving with the masks): a grid point that projects onto a background
    pixel of any view it falls inside is empty (masks dilated by ``dilate_px`` pixels so
-   sub-pixel misalignment never removes a true surface point); points seen by no view
-   are empty too. Only the survivors are sent to the field (``carve=True``), in blocks of
+   sub-pixel misalignment never removes a true surface point); points inside fewer than
+   ``min_views`` images are empty too (one silhouette alone leaves an unbounded cone). Only the survivors are sent to the field (``carve=True``), in blocks of
    ``block`` points under ``torch.inference_mode()``. With ``carve=False`` the field is
    evaluated on the whole grid and the same mask test is applied afterwards: the two
    give identical clouds, carving only skips work.
@@ -16,12 +16,13 @@ Per frame:
    sample interval of one voxel. Points with ``occ > threshold`` (paper 0.99, i.e.
    ``sigma > -ln(0.01) / s``) are kept.
 4. Labels (colour segmentation via the masks): a kept point is *visible* in a view when
-   it lies inside that image and no voxel of occupancy > ``occluder_threshold`` (0.99:
-   the kept voxels) lies between it and the camera (marched through the grid). Its class
+   it lies inside that image and no voxel of occupancy > ``occluder_threshold`` (0.99,
+   i.e. at least as opaque as the paper's kept voxels, whatever ``threshold`` is) lies
+   between it and the camera (marched through the grid). Its class
    is the majority of the mask classes at its pixel over the views where it is visible,
    or over all views it falls inside when none sees it (interiors); ties go to the lower
    class id. Background (0) votes are ignored; points without any vote are dropped.
-   (Measured on FluidPour at small scale: visible-first voting gave the fluid a
+   (Measured on FluidPour at small scale, opaque containers: visible-first voting gave the fluid a
    precision of 0.91 where plain all-view voting gave 0.33 — in the side views the
    containers cover the fluid.)
 5. Subsampling: farthest point sampling per class with ``fpsample.bucket_fps_kdline_sampling``
@@ -109,11 +110,13 @@ class Projection:
         return cls(torch.where(inside, v * W + u, torch.zeros_like(u)), inside)
 
 
-def carve(proj: Projection, masks: Tensor, dilate_px: int) -> Tensor:
-    """Visual-hull test: masks (V, H, W) class ids -> (G,) bool, True where no view sees background."""
+def carve(proj: Projection, masks: Tensor, dilate_px: int, min_views: int = 1) -> Tensor:
+    """Visual-hull test: masks (V, H, W) class ids -> (G,) bool, True where no view sees
+    background and at least ``min_views`` views see the point at all (a point inside one
+    image only is carved by one silhouette: an unbounded cone)."""
     fg = dilate(masks > 0, dilate_px).flatten(1)                       # (V, H*W)
     seen_fg = torch.gather(fg, 1, proj.pix)                            # (V, G)
-    return (seen_fg | ~proj.inside).all(0) & proj.inside.any(0)
+    return (seen_fg | ~proj.inside).all(0) & (proj.inside.sum(0) >= max(1, min_views))
 
 
 @torch.inference_mode()
@@ -209,6 +212,7 @@ class PointExtractor:
         block: points per field call.
         frames_per_encode: frames whose views are encoded in one encoder call.
         occluder_threshold: occupancy from which a voxel hides what lies behind it.
+        min_views: views a grid point must fall inside to be kept (carving).
     """
 
     grid: Grid
@@ -221,6 +225,7 @@ class PointExtractor:
     block: int = 65536
     frames_per_encode: int = 8
     occluder_threshold: float = 0.99
+    min_views: int = 2
 
     def __post_init__(self):
         self.points = self.grid.points()
@@ -228,7 +233,7 @@ class PointExtractor:
     def frame(self, field_: nn.Module, views: SourceViews, masks: Tensor, proj: Projection, cams: Tensor) -> FrameCloud:
         """One frame: views (B = 1, V source views = all views), masks (V, H, W) class ids."""
         with torch.inference_mode():
-            hull = carve(proj, masks, self.dilate_px)                       # (G,)
+            hull = carve(proj, masks, self.dilate_px, self.min_views)       # (G,)
             if self.carve:
                 idx = hull.nonzero()[:, 0]
                 occ = occupancy_from_density(query_density(field_, views, self.points[idx], self.block),
@@ -243,8 +248,8 @@ class PointExtractor:
             if len(kept) == 0:
                 empty = (np.zeros((0, 3), np.float32), np.zeros(0, np.uint8))
                 return FrameCloud(*empty, {**stats, "kept": 0}, dense=empty)
-            # Occluders: voxels the field makes at least half opaque (not only the kept
-            # ones): a shape the field renders but does not fill still hides what is behind.
+            # Occluders: the carved voxels above occluder_threshold (by default 0.99): with a
+            # lower read-out threshold, the faint voxels kept do not hide what lies behind.
             occ_grid = torch.zeros(len(self.points), dtype=torch.bool)
             occ_grid[idx[occ > self.occluder_threshold]] = True
             inside = proj.inside[:, kept]

@@ -48,17 +48,15 @@ class MaskHull:
             raise ValueError(f"masks must be (B, V, H, W) matching K {tuple(K.shape)}, got {tuple(masks.shape)}")
         return cls(dilate(masks > 0, dilate_px), K, E)
 
-    def contains(self, x: Tensor, min_views: int = 1) -> Tensor:
-        """x (B, P, 3) -> (B, P) bool: inside the hull and inside at least ``min_views`` images.
-
-        ``min_views=2`` drops the unbounded cones a single view cannot carve."""
+    def contains(self, x: Tensor) -> Tensor:
+        """x (B, P, 3) -> (B, P) bool: inside the hull (and inside at least one image)."""
         B, V, H, W = self.fg.shape
         uv, z = project(x, self.K, self.E)                              # (B, V, P, 2), (B, V, P)
         inside = inside_image(uv, z, H, W)
         u = uv[..., 0].floor().long().clamp(0, W - 1)
         v = uv[..., 1].floor().long().clamp(0, H - 1)
         on_fg = torch.gather(self.fg.flatten(2), 2, v * W + u)          # (B, V, P)
-        return (on_fg | ~inside).all(1) & (inside.sum(1) >= min_views)
+        return (on_fg | ~inside).all(1) & inside.any(1)
 
     def interval(self, origins: Tensor, dirs: Tensor, near: Tensor, far: Tensor, n_probe: int) -> tuple[Tensor, Tensor, Tensor]:
         """Where each ray crosses the hull, probed at ``n_probe`` points in [near, far].

@@ -9,7 +9,7 @@ Loss (per batch of rays):
 Why a mask term: the images show the table and the sky behind the objects; both are
 class 0 in the masks and are not what the read-out must find. Colour alone leaves the
 density along background rays and inside silhouettes free (a diffuse cloud can
-reproduce a colour), while the read-out keeps only voxels of occupancy > 0.99. The
+reproduce a colour), while the read-out keeps only voxels of high occupancy (0.99 at paper scale). The
 masks are already inputs (they label the points), so supervising opacity with them
 makes the field opaque on objects and empty elsewhere — a sharp density field — and
 lets colour be fitted where it is defined, on foreground pixels.
@@ -21,7 +21,7 @@ read-out's 0.99 (1 - exp(-sigma * voxel), voxel = the read-out grid's cell) and 
 cloud comes out empty. The prior turns the renderer's own transmittance into a
 per-sample target on that one-voxel occupancy: 0 in front of the rendered surface
 (light still passes), 1 behind it (the inside of an opaque object). Density becomes a
-step at the surface and fills the objects, the way the 0.99 threshold expects; free
+step at the surface and fills the objects, the way the read-out threshold expects; free
 space seen through in any view wins over "hidden" (``occupancy_solid_weight`` < 1).
 
 Validation (held-out views): loss, PSNR over foreground pixels, the PSNR of a constant

@@ -13,6 +13,7 @@ interrupted one resumes from ``last.ckpt``.
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from pathlib import Path
@@ -130,7 +131,6 @@ def run_perception(cfg: DictConfig) -> dict:
     ckpt_dir = index.stage_dir("perception", key)
     done = ckpt_dir / DONE
     if done.exists() and not cfg.trainer.fast_dev_run:
-        import json
         summary = json.loads(done.read_text())
         log.info("[perception] reusing %s (val PSNR %.2f dB)", summary["checkpoint"], summary.get("val_psnr") or 0)
         return {**summary, "reused": True}
@@ -166,7 +166,6 @@ def run_perception(cfg: DictConfig) -> dict:
 
 def load_trained(cfg: DictConfig, map_location="cpu") -> tuple[torch.nn.Module, torch.nn.Module, str]:
     """Encoder and field of the finished perception run for ``cfg`` (eval mode) and its checkpoint path."""
-    import json
     ckpt_dir = perception_dir(cfg)
     done = ckpt_dir / DONE
     if not done.exists():
@@ -190,7 +189,7 @@ def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:
                           fps_ratio=float(cfg.scenario.fps_ratio), threshold=float(r.threshold),
                           carve=bool(r.carve), dilate_px=int(r.dilate_px), block=int(r.block),
                           frames_per_encode=int(r.frames_per_encode),
-                          occluder_threshold=float(r.occluder_threshold))
+                          occluder_threshold=float(r.occluder_threshold), min_views=int(r.min_views))
 
 
 def checkpoint_stamp(checkpoint: str) -> str:
@@ -220,7 +219,7 @@ def run_points(cfg: DictConfig) -> dict:
     classes = index.classes
     pkey = points_key(cfg)
     stamp = checkpoint_stamp(ckpt)
-    n_frames, n_extracted, empty, extract_time = 0, 0, 0, 0.0
+    n_frames, n_extracted, n_timed, empty, extract_time = 0, 0, 0, 0, 0.0
     chamfer: dict[str, dict[str, list[float]]] = {}
     dense_chamfer: dict[str, dict[str, list[float]]] = {}
     skipped: dict[str, dict[str, int]] = {}
@@ -229,22 +228,33 @@ def run_points(cfg: DictConfig) -> dict:
             target = out_dir / path.name
             ep = read_episode(path)
             if _points_file_ok(target, stamp):
-                clouds, _ = read_point_clouds(target)
+                clouds, attrs = read_point_clouds(target)
+                # Reused files carry the time their read-out took, so the summary keeps it.
+                if "extract_time_s" in attrs:
+                    extract_time += float(attrs["extract_time_s"])
+                    n_timed += len(clouds)
+                for name, v in json.loads(attrs.get("chamfer_before_fps", "{}")).items():
+                    dense_chamfer.setdefault(split, {}).setdefault(name, []).extend(v)
             else:
                 t0 = time.perf_counter()
                 frames = extractor.episode(encoder, field, ep.images, ep.masks, ep.intrinsics, ep.extrinsics,
                                            device=device)
-                extract_time += time.perf_counter() - t0
+                took = time.perf_counter() - t0
+                extract_time += took
                 n_extracted += len(frames)
+                n_timed += len(frames)
                 clouds = [(fc.points, fc.class_id) for fc in frames]
-                for name, v in chamfer_by_class([fc.dense for fc in frames], ep, classes, extractor.grid)[0].items():
+                dense = chamfer_by_class([fc.dense for fc in frames], ep, classes, extractor.grid)[0]
+                for name, v in dense.items():
                     dense_chamfer.setdefault(split, {}).setdefault(name, []).extend(v)
                 write_point_clouds(target, clouds, {
                     "episode": path.stem, "split": split, "perception_key": perception_key(cfg),
                     "points_key": pkey, "checkpoint": ckpt, "checkpoint_stamp": stamp, "classes": classes,
                     "threshold": extractor.threshold, "occupancy": "1 - exp(-sigma * voxel)",
                     "voxel_m": extractor.grid.voxel, "grid_resolution": extractor.grid.resolution,
-                    "fps_ratio": extractor.fps_ratio, "carved": extractor.carve})
+                    "fps_ratio": extractor.fps_ratio, "carved": extractor.carve, "min_views": extractor.min_views,
+                    "extract_time_s": took,
+                    "chamfer_before_fps": json.dumps(dense)})
             n_frames += len(clouds)
             for t, (pts, _) in enumerate(clouds):
                 if len(pts) == 0:
@@ -257,7 +267,7 @@ def run_points(cfg: DictConfig) -> dict:
                 skipped.setdefault(split, {})[name] = skipped.get(split, {}).get(name, 0) + skips[name]
     chamfer_mean = {s: {c: float(np.mean(v)) for c, v in d.items() if v} for s, d in chamfer.items()}
     summary = {"points_dir": str(out_dir), "key": pkey, "checkpoint": ckpt,
-               "time_per_frame_s": extract_time / n_extracted if n_extracted else None,
+               "time_per_frame_s": extract_time / n_timed if n_timed else None,
                "n_frames": n_frames, "n_extracted": n_extracted, "empty_frames": empty,
                "chamfer": chamfer_mean, "chamfer_skipped_frames": skipped,
                "chamfer_before_fps": {s: {c: float(np.mean(v)) for c, v in d.items() if v}
@@ -265,6 +275,7 @@ def run_points(cfg: DictConfig) -> dict:
                "chamfer_definition": "0.5 * (mean nearest distance both ways), metres, truth cropped to the grid"}
     write_json_atomic(out_dir / "summary.json", summary)
     tpf = summary["time_per_frame_s"]
+    timing = "-" if tpf is None else f"{tpf:.3f}" + ("" if n_extracted else " (stored)")
     log.info("[points] %d frames (%d extracted, %s s/frame), %d empty; Chamfer (m): %s", n_frames, n_extracted,
-             f"{tpf:.3f}" if tpf is not None else "cached", empty, chamfer_mean)
+             timing, empty, chamfer_mean)
     return summary

@@ -8,7 +8,8 @@ Translucent classes (the scenario's ``render.opacity``, e.g. glass-like containe
 opaque containers hide the liquid inside them from every view in most frames, so the
 perception could never see it. A pixel whose first hit is translucent shows
 ``opacity * its shaded colour + (1 - opacity) * what the opaque scene shows behind it``
-(one layer: the far wall of the same container is not drawn again), and its mask is the
+(one translucent layer: behind the first glass surface only opaque meshes are drawn, not
+the far wall nor another container), and its mask is the
 class seen *through* it when that is an object (liquid, cube), else the translucent
 class itself. Depth is that of the first hit.
 
@@ -85,7 +86,8 @@ def render_opacity(scenario) -> dict[str, float]:
 class MultiViewRenderer:
     """Renders RGB (V, H, W, 3) uint8, mask (V, H, W) uint8 and depth (V, H, W) float32.
 
-    Rays of the fixed cameras are computed once; each frame builds one BVH.
+    Rays of the fixed cameras are computed once; each frame builds one BVH (two when a
+    translucent class is in view: the whole scene and its opaque part).
     """
 
     def __init__(self, K: np.ndarray, E: np.ndarray, width: int, height: int, class_names: list[str],

@@ -14,6 +14,10 @@ from omegaconf import DictConfig, OmegaConf
 
 
 def _child(container: dict, queue) -> None:
+    import warnings
+
+    # Genesis's kernel compiler warns about its own template cache on every start.
+    warnings.filterwarnings("ignore", message=r".*Template mapper caching disabled.*")
     from intphys.sim.generate import generate_dataset
 
     try:

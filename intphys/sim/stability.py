@@ -22,7 +22,7 @@ class StabilityReport:
     count_conserved: bool
     max_speed_m_s: float
     at_box_walls: float        # max over frames of the share of particles against the box, off the floor
-    escaped: float             # share of particles outside the scene bounds at the last frame
+    escaped: float             # share of particles > half a particle outside the scene bounds, last frame
     in_walls: float            # max over frames of the share of particles inside container walls
     ok: bool
     reason: str
@@ -52,7 +52,11 @@ def check_episode(positions: np.ndarray, dt: float, bounds: np.ndarray, particle
     # particles are clamped to the box at every height.
     near &= positions[..., 2] > lo[2] + 2 * particle_size
     at_walls = float(near.mean(-1).max())
-    outside = ((positions[-1] < lo) | (positions[-1] > hi)).any(-1).mean()
+    # Half a particle of slack on every face: MPM grains resting on the table sink a
+    # fraction of a particle below z = 0, and matter touching a bound face is contact,
+    # not an escape.
+    slack = 0.5 * particle_size
+    outside = ((positions[-1] < lo - slack) | (positions[-1] > hi + slack)).any(-1).mean()
     in_walls = 0.0
     for boxes, poses in walls:
         for t in range(0, T, max(1, T // 10)):

@@ -104,3 +104,11 @@ def test_all_empty_clouds_say_what_to_do(toy_dataset):
     _, dm = datamodule(cfg, points)
     with pytest.raises(CorruptEpisodeError, match="train perception longer"):
         dm.train_dataloader()
+
+
+def test_episodes_shorter_than_the_horizon_say_so(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_pour"], T=4)
+    _, dm = datamodule(cfg, points)
+    dm.horizon = 5
+    with pytest.raises(CorruptEpisodeError, match="too short for dynamics.data.horizon=5"):
+        dm.train_dataloader()

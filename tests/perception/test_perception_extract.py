@@ -148,3 +148,17 @@ def test_occluded_points_take_the_class_they_belong_to(grid):
         if near.any():
             assert (out.class_id[near] == k).mean() > 0.97
     assert (out.class_id == 1).sum() > 100
+
+
+def test_points_inside_one_image_only_are_carved_with_min_views_2():
+    from intphys.perception.extract import Projection, carve
+
+    # Three grid points, two views, all-foreground masks: point 0 is inside both images,
+    # point 1 inside view 0 only (a one-silhouette cone), point 2 in none.
+    proj = Projection(pix=torch.zeros(2, 3, dtype=torch.long),
+                      inside=torch.tensor([[True, True, False], [True, False, False]]))
+    masks = torch.ones(2, 4, 4, dtype=torch.long)
+    assert carve(proj, masks, 0, min_views=1).tolist() == [True, True, False]
+    assert carve(proj, masks, 0, min_views=2).tolist() == [True, False, False]
+    masks[1] = 0                                     # view 1 sees background at pixel 0
+    assert carve(proj, masks, 0, min_views=1).tolist() == [False, True, False]

@@ -62,8 +62,8 @@ def test_short_training_lowers_the_loss_and_writes_checkpoint_and_events(pour):
 
     with open_dict(pour):
         pour.perception.train.max_epochs = 4
-        # The tiny scale's 1e-3 is tuned to reach occupancy > 0.99 quickly for the point
-        # read-out; this test asks only that a short run lowers the validation loss.
+        # The tiny scale's 1e-3 is tuned to reach the read-out's occupancy threshold
+        # quickly; this test asks only that a short run lowers the validation loss.
         pour.perception.optimizer.lr = 3.0e-4
     L.seed_everything(pour.seed, workers=True, verbose=False)
     dm = build_datamodule(pour, DatasetIndex.from_config(pour))
@@ -136,5 +136,7 @@ def test_perception_then_points_for_every_scene(make_cfg, scenario):
     # Only the scene's classes: nothing named that the scene does not have.
     for per_class in s["chamfer"].values():
         assert set(per_class) <= set(index.classes[1:])
-    # A rerun reads the clouds back instead of extracting them again.
-    assert run(_with(cfg, stage="points"))["points"]["n_extracted"] == 0
+    # A rerun reads the clouds back instead of extracting them again, and keeps their timing.
+    again = run(_with(cfg, stage="points"))["points"]
+    assert again["n_extracted"] == 0 and again["time_per_frame_s"] == pytest.approx(s["time_per_frame_s"])
+    assert again["chamfer"] == s["chamfer"] and again["chamfer_before_fps"] == s["chamfer_before_fps"]

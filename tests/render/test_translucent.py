@@ -48,3 +48,21 @@ def test_bad_opacity_is_a_clear_error(opacity, match):
     K, E, _ = scene()
     with pytest.raises(ValueError, match=match):
         MultiViewRenderer(K, E, 48, 48, CLASSES, opacity=opacity)
+
+
+def test_generated_episodes_show_the_liquid_through_the_containers(make_cfg):
+    from intphys.data.dataset import DatasetIndex, dataset_root
+    from intphys.data.episode import read_episode
+    from intphys.sim.generate import generate_dataset
+
+    fluid_pixels, roots = {}, set()
+    for opacity in (0.4, 1.0):
+        cfg = make_cfg(["scenario=fluid_pour", "generate.engine=analytic", "scale.trajectories_per_setting=1",
+                        f"scenario.render.opacity.source_container={opacity}",
+                        f"scenario.render.opacity.target_container={opacity}"])
+        generate_dataset(cfg)
+        ep = read_episode(DatasetIndex.from_config(cfg).episode_paths("train")[0])
+        fluid_pixels[opacity] = int((ep.masks == 1).sum())
+        roots.add(dataset_root(cfg))
+    assert len(roots) == 2                                   # the opacity is part of the dataset key
+    assert fluid_pixels[0.4] > 1.5 * fluid_pixels[1.0]

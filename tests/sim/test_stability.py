@@ -48,6 +48,16 @@ def test_escape_and_count():
     assert "particle count" in check(resting(), n=201).reason
 
 
+def test_grains_resting_a_little_below_the_table_have_not_escaped():
+    # MPM grains on the floor sink a fraction of a particle (0.01 m here) below z = 0.
+    p = resting()
+    p[:, :20, 2] = -0.002
+    assert check(p).ok
+    p[-1, :20, 2] = -0.05                                  # 5 particle sizes down: gone
+    r = check(p)
+    assert not r.ok and "escaped" in r.reason
+
+
 def test_particles_inside_container_walls_count_as_a_leak():
     boxes = open_container_boxes((0.2, 0.2, 0.2), 0.04)
     pose = np.tile([0, 0, 0.2, 1, 0, 0, 0], (10, 1)).astype(float)
