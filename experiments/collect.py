@@ -45,6 +45,16 @@ def load_jobs(root: Path) -> list[dict]:
     return jobs
 
 
+def point_labels(jobs: list[dict]) -> list[str]:
+    """Per job, the overrides that differ between the jobs, short: ``delta_scale=2.0 steps=1``
+    (the job number when nothing differs)."""
+    parsed = [dict(o.split("=", 1) for o in j["overrides"].split() if "=" in o) for j in jobs]
+    keys = sorted({k for p in parsed for k in p})
+    varying = [k for k in keys if len({p.get(k) for p in parsed}) > 1]
+    return [" ".join(f"{k.split('.')[-1]}={p.get(k, '-')}" for k in varying) or f"job {j['job']}"
+            for p, j in zip(parsed, jobs)]
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("multirun_dir", type=Path)
@@ -71,8 +81,9 @@ def main(argv=None) -> None:
     for scenario in sorted({j["scenario"] for j in jobs}):
         mine = [j for j in jobs if j["scenario"] == scenario]
         engine = next((j["engine_per_frame_s"] for j in mine if j["engine_per_frame_s"]), None)
-        pts = [{"label": f"{j['job']}:{j['split'][:4]}", "time_s": j["time_per_step_s"], "error": j["chamfer"]}
-               for j in mine]
+        names = point_labels(mine)
+        pts = [{"label": f"{names[i]} {j['split'][:5]}", "time_s": j["time_per_step_s"], "error": j["chamfer"]}
+               for i, j in enumerate(mine)]
         plots.append(out / f"tradeoff_{scenario}.png")
         error_vs_runtime(pts, f"{scenario}: error against run time", plots[-1], engine)
     print("\n".join(lines))

@@ -124,7 +124,8 @@ def validate_scenario(sc: DictConfig) -> None:
     for name, a in ((sc.get("render") or {}).get("opacity") or {}).items():
         _require(name in list(sc.classes)[1:], f"scenario.render.opacity.{name}", a,
                  f"a key drawn from the scene's classes {list(sc.classes)[1:]}")
-        _require(isinstance(a, (int, float)) and 0 < a <= 1, f"scenario.render.opacity.{name}", a,
+        _require(isinstance(a, (int, float)) and not isinstance(a, bool) and 0 < a <= 1,
+                 f"scenario.render.opacity.{name}", a,
                  "a number in (0, 1] (1 = opaque)")
     cams = sc.cameras
     _require(len(cams.elevations_deg) == len(cams.azimuths_deg), "scenario.cameras.azimuths_deg",

@@ -41,6 +41,15 @@ def test_collects_every_finished_job_and_plots_each_scene(tmp_path, capsys):
     assert "tradeoff_granular_push.png" in capsys.readouterr().out
 
 
+def test_plot_labels_name_what_the_jobs_vary():
+    from experiments.collect import point_labels
+
+    jobs = [{"job": "0", "overrides": "scenario=a dynamics.network.steps=1 dynamics.graph.delta_scale=1.0"},
+            {"job": "1", "overrides": "scenario=a dynamics.network.steps=2 dynamics.graph.delta_scale=1.0"}]
+    assert point_labels(jobs) == ["steps=1", "steps=2"]
+    assert point_labels(jobs[:1]) == ["job 0"]
+
+
 def test_a_folder_without_finished_jobs_says_so(tmp_path):
     with pytest.raises(SystemExit, match="no finished jobs"):
         main([str(tmp_path)])
