@@ -147,6 +147,7 @@ class MultiViewRenderer:
         return np.where(hit["miss"][..., None], SKY_COLOUR, base * shade[..., None])
 
     def render(self, meshes: list[Mesh]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One frame: rgb (V, H, W, 3) uint8, mask (V, H, W) uint8, depth (V, H, W) float32."""
         first = self._cast(meshes)
         rgb, mask = self._shade(first), first["class"]
         alpha = self.opacity[mask]                                        # (V, H, W)
