@@ -18,7 +18,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 from intphys.compose import compose_config  # noqa: E402
 from intphys.data.dataset import DatasetIndex, MissingStageOutput  # noqa: E402

@@ -73,7 +73,7 @@ def assemble_episode(cfg: DictConfig, spec: SettingSpec, ep, sim, renderer: Mult
     """Turn raw simulator state into a stored ``Episode`` (ground truth + renders).
 
     Returns the episode and the rendering wall time (seconds)."""
-    sc, scale = cfg.scenario, cfg.scale
+    scale = cfg.scale
     T = sim.particles.shape[0]
     p = spec.particles
     positions = [sim.particles]

@@ -7,16 +7,8 @@ from omegaconf import open_dict
 
 from intphys.data.dataset import DatasetIndex
 from intphys.data.episode import read_episode
-from intphys.data.synthetic import write_synthetic_dataset
-from intphys.perception.rays import pixel_rays, project
+from intphys.perception.rays import project
 from intphys.perception.stage import build_datamodule
-
-
-@pytest.fixture
-def pour(make_cfg):
-    cfg = make_cfg(["scenario=fluid_pour"])
-    write_synthetic_dataset(cfg)
-    return cfg
 
 
 def test_batches_have_the_documented_shapes(pour):

@@ -1,6 +1,5 @@
 """stage=perception and stage=points at tiny scale on the synthetic dataset."""
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -24,13 +23,6 @@ def val_loss(module, dm) -> float:
             total += float(module.losses(module.render_batch(batch, perturb=False), batch)["loss"])
             n += 1
     return total / n
-
-
-@pytest.fixture
-def pour(make_cfg):
-    cfg = make_cfg(["scenario=fluid_pour"])
-    write_synthetic_dataset(cfg)
-    return cfg
 
 
 def test_missing_inputs_name_the_command(make_cfg):

@@ -6,7 +6,7 @@ import pytest
 
 from intphys.data.dataset import DatasetIndex
 from intphys.data.episode import read_episode
-from intphys.render.cameras import camera_rig, intrinsics, look_at, project
+from intphys.render.cameras import intrinsics, look_at, project
 from intphys.sim.generate import generate_dataset
 
 

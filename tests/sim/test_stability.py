@@ -1,7 +1,6 @@
 """The episode checks catch what Genesis does silently when a step is too large."""
 
 import numpy as np
-import pytest
 from omegaconf import OmegaConf
 
 from intphys.sim.geometry import open_container_boxes
