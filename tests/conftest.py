@@ -33,3 +33,13 @@ def genesis_cache(tmp_path_factory) -> Path:
     """One cache folder for every test that needs Genesis-made data, so each tiny
     dataset is simulated once per session (kernels compile on first use)."""
     return tmp_path_factory.mktemp("genesis_cache")
+
+
+@pytest.fixture
+def pour(make_cfg):
+    """A tiny FluidPour dataset made by the analytic stand-in (seconds, no physics engine)."""
+    from intphys.data.synthetic import write_synthetic_dataset
+
+    cfg = make_cfg(["scenario=fluid_pour"])
+    write_synthetic_dataset(cfg)
+    return cfg
