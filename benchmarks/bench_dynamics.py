@@ -62,6 +62,13 @@ def make_simulator(switches: dict) -> ParticleSimulator:
                              bounds=[[-5.0, -5.0, -5.0], [5.0, 5.0, 5.0]]).eval()
 
 
+def step_fn(sim: ParticleSimulator, free: torch.Tensor, window: torch.Tensor):
+    """One rollout step of ``sim`` from zero history on the scene, as a no-argument call."""
+    zeros = torch.zeros(len(free), dtype=torch.long)
+    shape_batch = torch.zeros(window.shape[1], dtype=torch.long)
+    return partial(sim.step, sim.init_state(free, zeros, zeros), window, shape_batch, 1)
+
+
 def median_time(fn, repeats: int) -> float:
     fn()  # warm-up (allocator, lazy init)
     times = []
@@ -81,11 +88,10 @@ def compiled_simulator() -> ParticleSimulator:
     if "sim" not in _COMPILED:
         sim = make_simulator({})
         sim.network = torch.compile(sim.network, dynamic=True)
-        free, window = make_scene(300)
-        zeros = torch.zeros(len(free), dtype=torch.long)
+        step = step_fn(sim, *make_scene(300))
         t0 = time.perf_counter()
         with torch.no_grad():
-            sim.step(sim.init_state(free, zeros, zeros), window, torch.zeros(window.shape[1], dtype=torch.long), 1)
+            step()
         _COMPILED.update(sim=sim, compile_s=time.perf_counter() - t0)
     return _COMPILED["sim"]
 
@@ -99,14 +105,13 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
     row = {"nodes": n_nodes}
     for name, switches in VARIANTS.items():
         sim = make_simulator(switches)
-        step = partial(sim.step, sim.init_state(free, zeros, zeros), window, sb, 1)
+        step = step_fn(sim, free, window)
         row[name] = median_time(step, repeats)
         if name in ("default", "linear_end"):
             sim.bf16 = True          # bfloat16 network (AMX / AVX-512 BF16 where the CPU has them)
             row["bf16" if name == "default" else "linear_end_bf16"] = median_time(step, repeats)
     if compile_network:
-        sim = compiled_simulator()
-        row["compiled"] = median_time(partial(sim.step, sim.init_state(free, zeros, zeros), window, sb, 1), repeats)
+        row["compiled"] = median_time(step_fn(compiled_simulator(), free, window), repeats)
     g = build_graph(free, zeros, window[-2], sb, DELTA, 32, 1)
     row["graph"] = median_time(lambda: build_graph(free, zeros, window[-2], sb, DELTA, 32, 1), repeats)
     row["edges"] = g.n_edges
@@ -119,10 +124,7 @@ def profile_step(n_nodes: int, steps: int = 10) -> None:
     """Print torch.profiler's table (self CPU time per operator) for ``steps`` default steps."""
     from torch.profiler import ProfilerActivity, profile
 
-    free, window = make_scene(n_nodes)
-    zeros = torch.zeros(len(free), dtype=torch.long)
-    sim = make_simulator({})
-    step = partial(sim.step, sim.init_state(free, zeros, zeros), window, torch.zeros(window.shape[1], dtype=torch.long), 1)
+    step = step_fn(make_simulator({}), *make_scene(n_nodes))
     for _ in range(3):
         step()
     with profile(activities=[ProfilerActivity.CPU]) as prof:

@@ -20,13 +20,15 @@ import yaml
 from intphys.eval.plots import error_vs_runtime
 
 
+def _job_order(metrics_path: Path):
+    """Sort key of ``<job>/eval/metrics.json``: Hydra numbers jobs 0, 1, ..., 10 (not "10" < "2")."""
+    name = metrics_path.parent.parent.name
+    return (0, int(name), "") if name.isdigit() else (1, 0, name)
+
+
 def load_jobs(root: Path) -> list[dict]:
     jobs = []
-    def job_order(path: Path):
-        name = path.parent.parent.name          # Hydra numbers jobs 0, 1, ..., 10: not "10" < "2"
-        return (0, int(name), "") if name.isdigit() else (1, 0, name)
-
-    for metrics_path in sorted(root.glob("*/eval/metrics.json"), key=job_order):
+    for metrics_path in sorted(root.glob("*/eval/metrics.json"), key=_job_order):
         job = metrics_path.parent.parent
         ov_path = job / ".hydra" / "overrides.yaml"
         overrides = yaml.safe_load(ov_path.read_text()) if ov_path.exists() else []

@@ -116,7 +116,6 @@ def tidy_library_logging() -> None:
         _add_filter_once(handler)
     # Library-internal deprecation notices a user can do nothing about.
     warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
-    warnings.filterwarnings("ignore", message=r".*Template mapper caching disabled.*")
 
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")

@@ -258,7 +258,8 @@ class PointCloudDataModule(L.LightningDataModule):
         if not self.episodes("train"):
             raise CorruptEpisodeError(f"dataset {self.index.root} has no training episodes")
 
-    def _loader(self, episodes, horizon: int, shuffle: bool) -> DataLoader:
+    def _windows(self, episodes, horizon: int) -> RolloutWindows:
+        """The episodes' rollout windows; a clear error when there are none."""
         ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride)
         if len(ds) == 0:
             frames = [e.n_frames for e in episodes]
@@ -271,19 +272,22 @@ class PointCloudDataModule(L.LightningDataModule):
                                           "perception longer or lower perception.readout.threshold, then rerun "
                                           "stage=points")
             raise CorruptEpisodeError(what + "the episodes hold no particles of the scene's materials")
+        return ds
+
+    def _loader(self, ds: RolloutWindows, shuffle: bool) -> DataLoader:
         g = torch.Generator().manual_seed(self.seed)
         return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate_rollouts,
                           num_workers=self.num_workers, generator=g if shuffle else None)
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader(self.episodes("train"), self.horizon, shuffle=True)
+        return self._loader(self._windows(self.episodes("train"), self.horizon), shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
-        val = self.val_episodes()
-        if not len(RolloutWindows(val, self.n_history, self.val_horizon, self.start_stride)):
+        ds = RolloutWindows(self.val_episodes(), self.n_history, self.val_horizon, self.start_stride)
+        if not len(ds):
             log.warning("no validation windows with points: validating on the training episodes")
-            val = self.episodes("train")
-        return self._loader(val, self.val_horizon, shuffle=False)
+            ds = self._windows(self.episodes("train"), self.val_horizon)
+        return self._loader(ds, shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
-        return self._loader(self.episodes("test"), self.val_horizon, shuffle=False)
+        return self._loader(self._windows(self.episodes("test"), self.val_horizon), shuffle=False)

@@ -7,8 +7,9 @@ Per frame:
 2. Carving (space carving with the masks): a grid point that projects onto a background
    pixel of any view it falls inside is empty (masks dilated by ``dilate_px`` pixels so
    sub-pixel misalignment never removes a true surface point); points inside fewer than
-   ``min_views`` images are empty too (one silhouette alone leaves an unbounded cone). Only the survivors are sent to the field (``carve=True``), in blocks of
-   ``block`` points under ``torch.inference_mode()``. With ``carve=False`` the field is
+   ``min_views`` images are empty too (one silhouette alone leaves an unbounded cone).
+   Only the survivors are sent to the field (``carve=True``), in blocks of ``block``
+   points under ``torch.inference_mode()``. With ``carve=False`` the field is
    evaluated on the whole grid and the same mask test is applied afterwards: the two
    give identical clouds, carving only skips work.
 3. Occupancy from density: ``occ = 1 - exp(-sigma * s)`` — the opacity of one voxel of
@@ -18,11 +19,11 @@ Per frame:
 4. Labels (colour segmentation via the masks): a kept point is *visible* in a view when
    it lies inside that image and no voxel of occupancy > ``occluder_threshold`` (0.99,
    i.e. at least as opaque as the paper's kept voxels, whatever ``threshold`` is) lies
-   between it and the camera (marched through the grid). Its class
-   is the majority of the mask classes at its pixel over the views where it is visible,
-   or over all views it falls inside when none sees it (interiors); ties go to the lower
-   class id. Background (0) votes are ignored; points without any vote are dropped.
-   (Measured on FluidPour at small scale, opaque containers: visible-first voting gave the fluid a
+   between it and the camera (marched through the grid). Its class is the majority of
+   the mask classes at its pixel over the views where it is visible, or over all views
+   it falls inside when none sees it (interiors); ties go to the lower class id.
+   Background (0) votes are ignored; points without any vote are dropped. (Measured on
+   FluidPour at small scale, opaque containers: visible-first voting gave the fluid a
    precision of 0.91 where plain all-view voting gave 0.33 — in the side views the
    containers cover the fluid.)
 5. Subsampling: farthest point sampling per class with ``fpsample.bucket_fps_kdline_sampling``

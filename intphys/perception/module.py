@@ -9,10 +9,10 @@ Loss (per batch of rays):
 Why a mask term: the images show the table and the sky behind the objects; both are
 class 0 in the masks and are not what the read-out must find. Colour alone leaves the
 density along background rays and inside silhouettes free (a diffuse cloud can
-reproduce a colour), while the read-out keeps only voxels of high occupancy (0.99 at paper scale). The
-masks are already inputs (they label the points), so supervising opacity with them
-makes the field opaque on objects and empty elsewhere — a sharp density field — and
-lets colour be fitted where it is defined, on foreground pixels.
+reproduce a colour), while the read-out keeps only voxels of high occupancy (0.99 at
+paper scale). The masks are already inputs (they label the points), so supervising
+opacity with them makes the field opaque on objects and empty elsewhere — a sharp
+density field — and lets colour be fitted where it is defined, on foreground pixels.
 
 Occupancy prior (``occupancy_weight`` > 0): rendering only needs the *integral* of
 density along a ray to saturate, which a short training reaches with density spread

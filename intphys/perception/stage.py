@@ -207,6 +207,11 @@ def _points_file_ok(path: Path, stamp: str) -> bool:
         return False
 
 
+def _split_means(values: dict[str, dict[str, list[float]]]) -> dict[str, dict[str, float]]:
+    """{split: {class: [per-frame values]}} -> {split: {class: mean}} (empty lists left out)."""
+    return {s: {c: float(np.mean(v)) for c, v in d.items() if v} for s, d in values.items()}
+
+
 def run_points(cfg: DictConfig) -> dict:
     """Read labelled point clouds for every frame of every episode (all splits); Chamfer vs. particles."""
     index = DatasetIndex.from_config(cfg)
@@ -226,35 +231,31 @@ def run_points(cfg: DictConfig) -> dict:
     for split in SPLIT_NAMES:
         for path in index.episode_paths(split):
             target = out_dir / path.name
-            ep = read_episode(path)
-            if _points_file_ok(target, stamp):
+            reuse = _points_file_ok(target, stamp)
+            ep = read_episode(path, images=not reuse)     # a reused file needs only the particles
+            if reuse:
                 clouds, attrs = read_point_clouds(target)
                 # Reused files carry the time their read-out took, so the summary keeps it.
-                if "extract_time_s" in attrs:
-                    extract_time += float(attrs["extract_time_s"])
-                    n_timed += len(clouds)
-                for name, v in json.loads(attrs.get("chamfer_before_fps", "{}")).items():
-                    dense_chamfer.setdefault(split, {}).setdefault(name, []).extend(v)
+                took = attrs.get("extract_time_s")
+                dense = json.loads(attrs.get("chamfer_before_fps", "{}"))
             else:
                 t0 = time.perf_counter()
                 frames = extractor.episode(encoder, field, ep.images, ep.masks, ep.intrinsics, ep.extrinsics,
                                            device=device)
                 took = time.perf_counter() - t0
-                extract_time += took
                 n_extracted += len(frames)
-                n_timed += len(frames)
                 clouds = [(fc.points, fc.class_id) for fc in frames]
                 dense = chamfer_by_class([fc.dense for fc in frames], ep, classes, extractor.grid)[0]
-                for name, v in dense.items():
-                    dense_chamfer.setdefault(split, {}).setdefault(name, []).extend(v)
                 write_point_clouds(target, clouds, {
                     "episode": path.stem, "split": split, "perception_key": perception_key(cfg),
                     "points_key": pkey, "checkpoint": ckpt, "checkpoint_stamp": stamp, "classes": classes,
                     "threshold": extractor.threshold, "occupancy": "1 - exp(-sigma * voxel)",
                     "voxel_m": extractor.grid.voxel, "grid_resolution": extractor.grid.resolution,
                     "fps_ratio": extractor.fps_ratio, "carved": extractor.carve, "min_views": extractor.min_views,
-                    "extract_time_s": took,
-                    "chamfer_before_fps": json.dumps(dense)})
+                    "extract_time_s": took, "chamfer_before_fps": json.dumps(dense)})
+            if took is not None:
+                extract_time += float(took)
+                n_timed += len(clouds)
             n_frames += len(clouds)
             for t, (pts, _) in enumerate(clouds):
                 if len(pts) == 0:
@@ -265,13 +266,14 @@ def run_points(cfg: DictConfig) -> dict:
             for name, v in values.items():
                 chamfer.setdefault(split, {}).setdefault(name, []).extend(v)
                 skipped.setdefault(split, {})[name] = skipped.get(split, {}).get(name, 0) + skips[name]
-    chamfer_mean = {s: {c: float(np.mean(v)) for c, v in d.items() if v} for s, d in chamfer.items()}
+            for name, v in dense.items():
+                dense_chamfer.setdefault(split, {}).setdefault(name, []).extend(v)
+    chamfer_mean = _split_means(chamfer)
     summary = {"points_dir": str(out_dir), "key": pkey, "checkpoint": ckpt,
                "time_per_frame_s": extract_time / n_timed if n_timed else None,
                "n_frames": n_frames, "n_extracted": n_extracted, "empty_frames": empty,
                "chamfer": chamfer_mean, "chamfer_skipped_frames": skipped,
-               "chamfer_before_fps": {s: {c: float(np.mean(v)) for c, v in d.items() if v}
-                                      for s, d in dense_chamfer.items()},
+               "chamfer_before_fps": _split_means(dense_chamfer),
                "chamfer_definition": "0.5 * (mean nearest distance both ways), metres, truth cropped to the grid"}
     write_json_atomic(out_dir / "summary.json", summary)
     tpf = summary["time_per_frame_s"]

@@ -9,9 +9,9 @@ opaque containers hide the liquid inside them from every view in most frames, so
 perception could never see it. A pixel whose first hit is translucent shows
 ``opacity * its shaded colour + (1 - opacity) * what the opaque scene shows behind it``
 (one translucent layer: behind the first glass surface only opaque meshes are drawn, not
-the far wall nor another container), and its mask is the
-class seen *through* it when that is an object (liquid, cube), else the translucent
-class itself. Depth is that of the first hit.
+the far wall nor another container), and its mask is the class seen *through* it when
+that is an object (liquid, cube), else the translucent class itself. Depth is that of
+the first hit.
 
 Glossary: V views, H x W pixels, N particles.
 """
@@ -115,8 +115,9 @@ class MultiViewRenderer:
         self.table = table_mesh()
 
     def _cast(self, meshes: list[Mesh]) -> dict[str, np.ndarray]:
-        """First hits of all rays against ``meshes`` (+ the table): t (V, H, W), class (V, H, W)
-        uint8 (0 for a miss), normals (V, H, W, 3), miss (V, H, W) bool."""
+        """First hits of all rays against ``meshes`` (+ the table): class (V, H, W) uint8
+        (0 for a miss), points (V, H, W, 3) (the ray origin for a miss), normals
+        (V, H, W, 3), table and miss (V, H, W) bool."""
         scene = o3d.t.geometry.RaycastingScene()
         geom_class = []
         for m in [self.table, *meshes]:
@@ -130,7 +131,8 @@ class MultiViewRenderer:
         gid = hit["geometry_ids"].numpy().astype(np.int64)
         miss = ~np.isfinite(t)
         gid = np.where(miss, len(geom_class) - 1, gid)
-        return {"t": t, "class": geom_class[gid], "table": (gid == 0) & ~miss,
+        points = self.rays[..., :3] + np.where(miss, 0, t)[..., None] * self.rays[..., 3:]
+        return {"class": geom_class[gid], "points": points, "table": (gid == 0) & ~miss,
                 "normals": hit["primitive_normals"].numpy(), "miss": miss}
 
     def _shade(self, hit: dict[str, np.ndarray]) -> np.ndarray:
@@ -141,7 +143,7 @@ class MultiViewRenderer:
         shade = 0.45 + 0.55 * np.clip(n @ LIGHT_DIR, 0.0, 1.0)
         base = self.colours[hit["class"]]
         # A faint checker on the table gives the NeRF texture to triangulate against.
-        pts = self.rays[..., :3] + np.where(hit["miss"], 0, hit["t"])[..., None] * d
+        pts = hit["points"]
         checker = ((np.floor(pts[..., 0] / 0.05) + np.floor(pts[..., 1] / 0.05)) % 2) * 18.0
         base = np.where(hit["table"][..., None], base + checker[..., None], base)
         return np.where(hit["miss"][..., None], SKY_COLOUR, base * shade[..., None])
@@ -158,8 +160,6 @@ class MultiViewRenderer:
                            alpha[..., None] * rgb + (1.0 - alpha[..., None]) * self._shade(behind), rgb)
             # Objects seen through the glass keep their class; the table behind it does not.
             mask = np.where(see_through & (behind["class"] > 0), behind["class"], mask)
-        d = self.rays[..., 3:]
-        pts = self.rays[..., :3] + np.where(first["miss"], 0, first["t"])[..., None] * d
-        cam_z = np.einsum("vj,vhwj->vhw", self.E[:, 2, :3], pts) + self.E[:, None, None, 2, 3]
+        cam_z = np.einsum("vj,vhwj->vhw", self.E[:, 2, :3], first["points"]) + self.E[:, None, None, 2, 3]
         depth = np.where(first["miss"], 0.0, cam_z).astype(np.float32)
         return np.clip(rgb, 0, 255).astype(np.uint8), mask, depth
