@@ -6,20 +6,29 @@
 A synthetic FluidPour-like scene: 80 % of the nodes are free points in a cube whose
 density gives about 25 neighbours within delta (the paper's 20-30), 20 % are shape points
 on a plate beneath it; the paper's network (hidden 150, 3-layer encoders, L = 2).
-Prints, per size, the median over ``--repeats`` runs of: the graph build alone; the
-whole step with both exact speed-ups (split edge linear + edge encoding once, "step");
-the whole step with each speed-up switched off (ratio to "step" in brackets); with
-encoders ending linear so W_e folds into Q_e ("linear_end", another architecture); and
-"step" with a bfloat16 network ("bf16"), and both ("linear_end_bf16"); with ``--compile``, "step" with
-``torch.compile(network, dynamic=True)`` ("compiled"). Timings are inference (no
-gradient). Shared machines: the load average is printed with the table.
+Every timing is a 10-step rollout divided by 10: the points move, so every step builds a
+new graph with its own edge count, as in a real rollout (a benchmark that repeats one
+step with fixed sizes hides costs that depend on the shapes, such as oneDNN compiling a
+kernel per new row count). Prints, per size, the median over ``--repeats`` rollouts of:
+the graph build alone (first step); the whole step as the package runs it (float32, every exact speed-up on, glibc told to keep
+freed memory: "step"); the same with bfloat16 matrix products ("bf16"); each exact
+speed-up switched off in turn (ratio to "step" in brackets): the split edge-side linear
+layer, the edge encoding once per step, the fused gathers (embedding_bag), and the
+allocator setting ("malloc default", measured in a child process, since the setting
+cannot be undone in this one); and encoders ending linear so W_e folds into Q_e
+("linear_end", another architecture), also with bfloat16 products. With ``--compile``,
+"step" with ``torch.compile(network, dynamic=True)`` ("compiled"). Timings are
+inference (no gradient). Shared machines: the load average is printed with the table.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
+import sys
 import time
 from functools import partial
 
@@ -27,6 +36,7 @@ import torch
 
 from intphys.dynamics.graph import build_graph
 from intphys.dynamics.physics import ParticleSimulator
+from intphys.runtime import keep_freed_memory
 
 DELTA = 0.04            # FluidPour: 0.2 paper units x 0.2 m
 TARGET_NEIGHBOURS = 25
@@ -35,12 +45,19 @@ VARIANTS = {            # name: network switches
     "no_split": {"split_edge_linear": False},
     "no_cache": {"cache_edge_encoding": False},
     "neither": {"split_edge_linear": False, "cache_edge_encoding": False},
+    "no_fused": {"fused_gathers": False},            # index_select / index_add instead of embedding_bag
     "linear_end": {"encoder_final_relu": False},     # encoders end linear: W_e folds into Q_e
 }
+COLUMNS = ["bf16", "no_split", "no_cache", "neither", "no_fused", "malloc_default", "linear_end",
+           "linear_end_bf16"]
 
 
-def make_scene(n_nodes: int, seed: int = 0):
-    """Free points (0.8 n, 3), shape window (n_s + 1, 0.2 n, 3) for ``n_nodes`` nodes."""
+ROLLOUT_STEPS = 10      # steps per timed rollout: the graph changes from step to step
+
+
+def make_scene(n_nodes: int, seed: int = 0, steps: int = ROLLOUT_STEPS, n_history: int = 3):
+    """Free points (0.8 n, 3) and the shape points of a rollout (n_s + steps, 0.2 n, 3): a
+    plate beneath them sliding 3 mm per frame."""
     g = torch.Generator().manual_seed(seed)
     n_free = int(0.8 * n_nodes)
     n_shape = n_nodes - n_free
@@ -49,8 +66,8 @@ def make_scene(n_nodes: int, seed: int = 0):
     side = (n_free / rho) ** (1.0 / 3.0)
     free = torch.rand(n_free, 3, generator=g) * side
     plate = torch.rand(n_shape, 3, generator=g) * torch.tensor([side, side, 0.0]) - torch.tensor([0, 0, 0.01])
-    window = torch.stack([plate + 0.003 * k * torch.tensor([1.0, 0, 0]) for k in range(4)])
-    return free, window
+    shapes = torch.stack([plate + 0.003 * k * torch.tensor([1.0, 0, 0]) for k in range(n_history + steps)])
+    return free, shapes
 
 
 def make_simulator(switches: dict) -> ParticleSimulator:
@@ -62,21 +79,13 @@ def make_simulator(switches: dict) -> ParticleSimulator:
                              bounds=[[-5.0, -5.0, -5.0], [5.0, 5.0, 5.0]]).eval()
 
 
-def step_fn(sim: ParticleSimulator, free: torch.Tensor, window: torch.Tensor):
-    """One rollout step of ``sim`` from zero history on the scene, as a no-argument call."""
+def rollout_fn(sim: ParticleSimulator, free: torch.Tensor, shapes: torch.Tensor, steps: int = ROLLOUT_STEPS):
+    """A ``steps``-step rollout of ``sim`` from zero history, as a no-argument call. The
+    untrained network moves the points a little every step, so each step has its own
+    graph (edge count) as in a real rollout; time per step = call time / steps."""
     zeros = torch.zeros(len(free), dtype=torch.long)
-    shape_batch = torch.zeros(window.shape[1], dtype=torch.long)
-    return partial(sim.step, sim.init_state(free, zeros, zeros), window, shape_batch, 1)
-
-
-def median_time(fn, repeats: int) -> float:
-    fn()  # warm-up (allocator, lazy init)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    shape_batch = torch.zeros(shapes.shape[1], dtype=torch.long)
+    return partial(sim.rollout, sim.init_state(free, zeros, zeros), shapes, shape_batch, 1, steps)
 
 
 _COMPILED: dict = {}
@@ -88,32 +97,54 @@ def compiled_simulator() -> ParticleSimulator:
     if "sim" not in _COMPILED:
         sim = make_simulator({})
         sim.network = torch.compile(sim.network, dynamic=True)
-        step = step_fn(sim, *make_scene(300))
+        run = rollout_fn(sim, *make_scene(300))
         t0 = time.perf_counter()
         with torch.no_grad():
-            step()
+            run()
         _COMPILED.update(sim=sim, compile_s=time.perf_counter() - t0)
     return _COMPILED["sim"]
 
 
+def interleaved_medians(fns: dict, repeats: int, warmup: int = 3) -> dict[str, float]:
+    """Median time of each no-argument call in ``fns``, timed round-robin so that a drifting
+    machine load shifts every column alike. In each round a call runs once untimed first:
+    a rollout repeats the same step, so it is timed with its data in the caches."""
+    for fn in fns.values():
+        for _ in range(warmup):   # lazy init, weight caches, the heap growing to its working size
+            fn()
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            fn()
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {name: statistics.median(ts) for name, ts in times.items()}
+
+
 @torch.no_grad()
-def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dict:
-    free, window = make_scene(n_nodes)
+def bench_size(n_nodes: int, repeats: int, compile_network: bool = False, only_default: bool = False) -> dict:
+    """Seconds per rollout step of each variant (and of the first step's graph build)."""
+    free, shapes = make_scene(n_nodes)
     N = len(free)
     zeros = torch.zeros(N, dtype=torch.long)
-    sb = torch.zeros(window.shape[1], dtype=torch.long)
-    row = {"nodes": n_nodes}
+    sb = torch.zeros(shapes.shape[1], dtype=torch.long)
+    fns = {}
     for name, switches in VARIANTS.items():
-        sim = make_simulator(switches)
-        step = step_fn(sim, free, window)
-        row[name] = median_time(step, repeats)
-        if name in ("default", "linear_end"):
-            sim.bf16 = True          # bfloat16 network (AMX / AVX-512 BF16 where the CPU has them)
-            row["bf16" if name == "default" else "linear_end_bf16"] = median_time(step, repeats)
+        if only_default and name != "default":
+            continue
+        fns[name] = rollout_fn(make_simulator(switches), free, shapes)
+        if name in ("default", "linear_end") and not only_default:
+            sim = make_simulator(switches)   # same seed, same weights
+            sim.bf16 = True                  # bfloat16 products (AMX / AVX-512 BF16 where the CPU has them)
+            fns["bf16" if name == "default" else "linear_end_bf16"] = rollout_fn(sim, free, shapes)
     if compile_network:
-        row["compiled"] = median_time(step_fn(compiled_simulator(), free, window), repeats)
-    g = build_graph(free, zeros, window[-2], sb, DELTA, 32, 1)
-    row["graph"] = median_time(lambda: build_graph(free, zeros, window[-2], sb, DELTA, 32, 1), repeats)
+        fns["compiled"] = rollout_fn(compiled_simulator(), free, shapes)
+    row = {"nodes": n_nodes, **{k: v / ROLLOUT_STEPS for k, v in interleaved_medians(fns, repeats).items()}}
+    first = shapes[2]   # the shapes at frame t of the first step (n_s = 3)
+    row["graph"] = interleaved_medians({"g": lambda: build_graph(free, zeros, first, sb, DELTA, 32, 1)},
+                                       repeats)["g"]
+    g = build_graph(free, zeros, first, sb, DELTA, 32, 1)
     row["edges"] = g.n_edges
     row["avg_neighbours"] = g.avg_neighbours()
     return row
@@ -124,14 +155,25 @@ def profile_step(n_nodes: int, steps: int = 10) -> None:
     """Print torch.profiler's table (self CPU time per operator) for ``steps`` default steps."""
     from torch.profiler import ProfilerActivity, profile
 
-    step = step_fn(make_simulator({}), *make_scene(n_nodes))
+    run = rollout_fn(make_simulator({}), *make_scene(n_nodes, steps=steps), steps=steps)
     for _ in range(3):
-        step()
+        run()
     with profile(activities=[ProfilerActivity.CPU]) as prof:
-        for _ in range(steps):
-            step()
-    print(f"default step, {n_nodes} nodes, {steps} steps, {torch.get_num_threads()} threads")
+        run()
+    print(f"default rollout, {n_nodes} nodes, {steps} steps, {torch.get_num_threads()} threads")
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=12))
+
+
+def untuned_default_times(sizes: list[int], repeats: int, threads: int | None) -> dict[int, float]:
+    """The default step per size in a child process that keeps glibc's allocator defaults."""
+    cmd = [sys.executable, "-m", "benchmarks.bench_dynamics", "--child-untuned", "--repeats", str(repeats),
+           "--sizes", *map(str, sizes)] + (["--threads", str(threads)] if threads else [])
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    return {int(k): v for k, v in json.loads(out.strip().splitlines()[-1]).items()}
+
+
+def _repeats(n: int, repeats: int) -> int:
+    return repeats if n <= 2000 else max(3, repeats // 3)
 
 
 def main(argv=None) -> None:
@@ -142,21 +184,29 @@ def main(argv=None) -> None:
     ap.add_argument("--compile", action="store_true", help="add a torch.compile column (compiles once)")
     ap.add_argument("--profile", type=int, default=None, metavar="NODES",
                     help="instead of the table: profile the default step at NODES nodes")
+    ap.add_argument("--child-untuned", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.child_untuned:   # the "malloc default" column: print {nodes: seconds} as JSON
+        print(json.dumps({n: bench_size(n, _repeats(n, args.repeats), only_default=True)["default"]
+                          for n in args.sizes}))
+        return
+    keep_freed_memory()
     if args.profile:
         profile_step(args.profile)
         return
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
           f"load average {load:.2f}, median of {args.repeats}")
-    cols = ["no_split", "no_cache", "neither", "linear_end", "bf16", "linear_end_bf16"] + (["compiled"] if args.compile else [])
+    untuned = untuned_default_times(args.sizes, args.repeats, args.threads)
+    cols = COLUMNS + (["compiled"] if args.compile else [])
     print("| nodes | edges | avg neighbours | graph (ms) | step (ms) | "
           + " | ".join(f"{c} (ms, x step)" for c in cols) + " |")
     print("|" + "---|" * (5 + len(cols)))
     for n in args.sizes:
-        r = bench_size(n, args.repeats if n <= 2000 else max(3, args.repeats // 3), args.compile)
+        r = bench_size(n, _repeats(n, args.repeats), args.compile)
+        r["malloc_default"] = untuned[n]
         cells = [f"{1e3 * r[c]:.2f} ({r[c] / r['default']:.2f}x)" for c in cols]
         print(f"| {n} | {r['edges']} | {r['avg_neighbours']:.1f} | {1e3 * r['graph']:.2f} | "
               f"{1e3 * r['default']:.2f} | " + " | ".join(cells) + " |", flush=True)

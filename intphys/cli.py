@@ -17,6 +17,7 @@ from omegaconf import DictConfig
 
 from intphys.config import ConfigError, validate
 from intphys.data.dataset import MissingStageOutput
+from intphys.runtime import keep_freed_memory
 
 log = logging.getLogger("intphys")
 CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
@@ -72,15 +73,19 @@ def pipeline_summary(cfg: DictConfig, r: dict) -> str:
     for stage, res in r.items():
         lines.append(f"{stage:<12} {res['stage_time_s']:8.1f}")
     lines.append(f"total        {sum(x['stage_time_s'] for x in r.values()):8.1f}")
-    lines.append("\nrollout Chamfer (m)   learned    copy-last")
+    bf16 = ev.get("bf16_chamfer") or {}
+    lines.append("\nrollout Chamfer (m)   learned    copy-last" + ("  learned bf16" if bf16 else ""))
     for split, v in ev.get("chamfer", {}).items():
         lines.append(f"  {split:<18} {_fmt(v):>9}  {_fmt(ev['copy_last_chamfer'].get(split)):>9}"
-                     f"   {'beats copy-last' if ev['beats_copy_last'].get(split) else 'does NOT beat copy-last'}")
+                     + (f"  {_fmt(bf16.get(split)):>12}" if bf16 else "")
+                     + f"   {'beats copy-last' if ev['beats_copy_last'].get(split) else 'does NOT beat copy-last'}")
     for split, v in ev.get("perception_chamfer", {}).items():
         lines.append(f"perception Chamfer {split}: " + ", ".join(f"{k} {_fmt(x)}" for k, x in v.items()))
     lines.append(f"dynamics {_fmt(t.get('dynamics_per_step_s'), '.4f')} s/step vs engine "
                  f"{_fmt(t.get('engine_per_frame_s'), '.4f')} s/frame: speed-up "
-                 f"{_fmt(t.get('speedup_vs_engine'), '.1f')}x")
+                 f"{_fmt(t.get('speedup_vs_engine'), '.1f')}x"
+                 + (f"; bf16 products {_fmt(t.get('dynamics_per_step_bf16_s'), '.4f')} s/step"
+                    if t.get("dynamics_per_step_bf16_s") else ""))
     for row in ev.get("stability", []):
         lines.append(f"stiff case {row['case']:<13} finite={row['finite']} bounded={row['bounded']}")
     if "report" in ev:
@@ -121,6 +126,7 @@ def tidy_library_logging() -> None:
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
 def hydra_main(cfg: DictConfig) -> None:
     tidy_library_logging()
+    keep_freed_memory()   # many short-lived (E, H) buffers per dynamics step: see intphys/runtime.py
     try:
         run(cfg)
     except ConfigError as e:

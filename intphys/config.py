@@ -16,6 +16,8 @@ STAGES = ("generate", "perception", "points", "dynamics", "evaluate", "all")
 DEVICES = ("cpu", "cuda", "auto")
 MATERIALS = ("fluid", "rigid", "granular")
 SPLITS = ("interpolate", "extrapolate")
+DATASET_SPLITS = ("train", "val", "test", "extrapolate")
+STIFF_CASES = ("long_horizon", "fast_actions", "dense_cloud", "sparse_cloud")
 EXTENT_UNITS = ("cm", "paper")
 
 
@@ -68,6 +70,32 @@ def validate(cfg: DictConfig) -> None:
     validate_scale(cfg.scale)
     validate_scenario(cfg.scenario)
     validate_generate(cfg.generate)
+    validate_eval(cfg.eval)
+
+
+def _optional_positive_int(cfg: DictConfig, key: str) -> None:
+    if _get(cfg, key) is not None:
+        _positive_int(cfg, key)
+
+
+def _bool(cfg: DictConfig, key: str) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, bool), _path(cfg, key), value, "true | false")
+
+
+def _subset(cfg: DictConfig, key: str, allowed: Sequence[str]) -> None:
+    value = list(_get(cfg, key))
+    _require(all(v in allowed for v in value), _path(cfg, key), value, f"a list drawn from {list(allowed)}")
+
+
+def validate_eval(ev: DictConfig) -> None:
+    _subset(ev, "splits", DATASET_SPLITS)
+    _subset(ev, "stiff_cases", STIFF_CASES)
+    _optional_positive_int(ev, "horizon")
+    _optional_positive_int(ev, "max_episodes")
+    _positive_int(ev, "emd_points")
+    _bool(ev, "videos")
+    _bool(ev, "bf16_rollouts")
 
 
 ENGINES = ("genesis", "analytic")

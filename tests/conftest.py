@@ -8,6 +8,9 @@ import pytest
 from omegaconf import DictConfig, open_dict
 
 from intphys.compose import compose_config
+from intphys.runtime import keep_freed_memory
+
+keep_freed_memory()   # as run.py does: tests then time and run what users run
 
 
 def compose_cfg(overrides: list[str] | None = None, tmp: Path | None = None) -> DictConfig:

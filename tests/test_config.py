@@ -39,6 +39,11 @@ def test_unknown_scenario_names_the_available_options():
     ("scenario.settings.env1.water", -5, "scenario.settings.env1.water=-5"),
     ("scenario.render.opacity.source_container", 1.5, "scenario.render.opacity.source_container=1.5"),
     ("scenario.render.opacity.lid", 0.5, "scenario.render.opacity.lid=0.5"),
+    ("eval.splits", ["test", "holdout"], "eval.splits=['test', 'holdout']"),
+    ("eval.stiff_cases", ["long_horizon", "earthquake"], "eval.stiff_cases=['long_horizon', 'earthquake']"),
+    ("eval.horizon", 0, "eval.horizon=0"),
+    ("eval.emd_points", -1, "eval.emd_points=-1"),
+    ("eval.bf16_rollouts", "yes", "eval.bf16_rollouts='yes'"),
 ])
 def test_bad_value_names_key_and_allowed(key, value, expect):
     cfg = compose_cfg()

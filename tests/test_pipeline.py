@@ -24,10 +24,12 @@ def test_stage_all_at_tiny_scale(tmp_path, genesis_cache):
     assert "rollout Chamfer" in r.stdout and "report:" in r.stdout
     metrics = json.loads((out / "eval" / "metrics.json").read_text())
     for split in ("test", "extrapolate"):
-        assert metrics["methods"]["learned"][split]["episodes"] >= 1
-        assert metrics["methods"]["learned"][split]["chamfer_mean"] > 0
+        for method in ("learned", "learned_bf16", "copy_last"):
+            assert metrics["methods"][method][split]["episodes"] >= 1
+            assert metrics["methods"][method][split]["chamfer_mean"] > 0
     t = metrics["timings"]
     assert t["dynamics_per_step_s"] > 0 and t["engine_per_frame_s"] > 0 and t["speedup_vs_engine"] > 0
+    assert t["dynamics_per_step_bf16_s"] > 0 and "learned bf16" in r.stdout
     cases = {r["case"]: r for r in metrics["stability"]}
     assert set(cases) >= {"long_horizon", "dense_cloud", "sparse_cloud", "extrapolate"}
     assert all(r["finite"] for r in cases.values()), cases

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 # Receiver rows per distance block: bounds the (rows, senders) matrix for large clouds.
-_ROW_CHUNK = 2048
+_ROW_CHUNK = 1024
 
 
 @dataclass
@@ -45,37 +45,57 @@ class Graph:
         return self.n_edges / self.n_free if self.n_free else 0.0
 
 
+def squared_distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(R, Q) squared distances between a (R, 3) and b (Q, 3), from one matrix product.
+
+    Both sets are first centred on a's mean, so the rounding error of |a|^2 + |b|^2 - 2 a.b
+    stays relative to the extent of the points, not to their distance from the origin (a
+    scene far from the origin gets the same graph as the same scene near it).
+    """
+    centre = a.mean(0) if len(a) else a.new_zeros(3)
+    a, b = a - centre, b - centre
+    d2 = torch.addmm((b * b).sum(1)[None], a, b.T, alpha=-2.0)
+    d2 += (a * a).sum(1, keepdim=True)
+    return d2.clamp_(min=0.0)
+
+
 def radius_neighbours(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float, max_neighbours: int,
-                      exclude_self: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+                      exclude_self: bool = False, split_at: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Pairs (i, j) with |recv_pos[i] - send_pos[j]| <= radius, at most ``max_neighbours``
     nearest j per i.
 
     recv_pos (R, 3), send_pos (Q, 3) of one sample. ``exclude_self`` drops i == j (the
-    same point set on both sides). Returns (recv index (E,), send index (E,)), sorted by i.
+    receivers are the first R senders). ``split_at`` s makes senders [0, s) and [s, Q) two
+    kinds, each capped at ``max_neighbours`` on its own. Returns (recv index (E,), send
+    index (E,)), sorted by i, then j. Only receivers with more senders in reach than the
+    cap pay for a top-k (with the paper's density, a few per cent of them).
     """
     dev = recv_pos.device
     empty = torch.zeros(0, dtype=torch.long, device=dev)
     R, Q = len(recv_pos), len(send_pos)
     if R == 0 or Q == 0 or max_neighbours <= 0:
         return empty, empty
-    k = min(max_neighbours, Q)
+    kinds = [(0, Q)] if split_at is None else [(0, split_at), (split_at, Q)]
+    r2 = float(radius) ** 2
     out_r, out_s = [], []
     for start in range(0, R, _ROW_CHUNK):
-        d = torch.cdist(recv_pos[start:start + _ROW_CHUNK], send_pos)
-        rows = torch.arange(start, start + len(d), device=dev)
+        d2 = squared_distances(recv_pos[start:start + _ROW_CHUNK], send_pos)
         if exclude_self:
             # An infinite self distance is never within the radius nor among the k nearest.
-            d[torch.arange(len(d), device=dev), rows] = float("inf")
-        if k < Q:
-            # Cap: keep the k nearest senders of each receiver, then apply the radius.
-            dist, cols = d.topk(k, dim=1, largest=False)
-            keep = dist <= radius
-            r = rows[:, None].expand_as(cols)[keep]
-            s = cols[keep]
-        else:
-            ri, s = (d <= radius).nonzero(as_tuple=True)
-            r = rows[ri]
-        out_r.append(r)
+            d2[torch.arange(len(d2), device=dev), torch.arange(start, start + len(d2), device=dev)] = float("inf")
+        within = d2 <= r2
+        for c0, c1 in kinds:
+            k = min(max_neighbours, c1 - c0)
+            if k == c1 - c0:
+                continue
+            crowded = (within[:, c0:c1].sum(1) > k).nonzero().squeeze(1)
+            if len(crowded):
+                # Cap: of each crowded receiver keep only its k nearest senders of this kind.
+                dist, cols = d2[crowded, c0:c1].topk(k, dim=1, largest=False)
+                keep = torch.zeros(len(crowded), c1 - c0, dtype=torch.bool, device=dev)
+                within[crowded, c0:c1] = keep.scatter_(1, cols, dist <= r2)
+        ri, s = within.nonzero(as_tuple=True)
+        out_r.append(ri + start)
         out_s.append(s)
     return torch.cat(out_r), torch.cat(out_s)
 
@@ -94,7 +114,8 @@ def build_graph(free_pos: torch.Tensor, free_batch: torch.Tensor, shape_pos: tor
     free_pos (N, 3), free_batch (N,) sample of each free point (sorted); shape_pos (S, 3),
     shape_batch (S,) likewise. Node v < N is free point v, node N + s is shape point s.
     Each free point gets at most ``max_neighbours`` free senders and as many shape
-    senders, all within ``radius``.
+    senders, all within ``radius``. Edges are sorted by receiver (the network sums
+    messages per receiver as contiguous segments).
     """
     N, S = len(free_pos), len(shape_pos)
     recv, send = [], []
@@ -104,13 +125,13 @@ def build_graph(free_pos: torch.Tensor, free_batch: torch.Tensor, shape_pos: tor
         for (f0, f1), (s0, s1) in zip(free_sl, shape_sl):
             if f1 == f0:
                 continue
-            r, s = radius_neighbours(free_pos[f0:f1], free_pos[f0:f1], radius, max_neighbours, exclude_self=True)
+            # One distance block per sample, senders [free | shape], each kind capped alone:
+            # edges come out sorted by receiver, free senders before shape senders.
+            senders = torch.cat([free_pos[f0:f1], shape_pos[s0:s1]])
+            r, s = radius_neighbours(free_pos[f0:f1], senders, radius, max_neighbours, exclude_self=True,
+                                     split_at=f1 - f0 if s1 > s0 else None)
             recv += [r + f0]
-            send += [s + f0]
-            if s1 > s0:
-                r, s = radius_neighbours(free_pos[f0:f1], shape_pos[s0:s1], radius, max_neighbours)
-                recv += [r + f0]
-                send += [s + N + s0]
+            send += [torch.where(s < f1 - f0, s + f0, s - (f1 - f0) + N + s0)]
     dev = free_pos.device
     cat = (lambda xs: torch.cat(xs) if xs else torch.zeros(0, dtype=torch.long, device=dev))
     return Graph(recv=cat(recv), send=cat(send), n_free=N, n_shape=S)

@@ -137,12 +137,21 @@ class ParticleSimulator(nn.Module):
         self.edge_in = 4 + 2 * self.n_types
         net_cfg = {k: v for k, v in dict(network).items() if k != "_partial_"}
         self.network = instantiate(net_cfg, node_in=self.node_in, edge_in=self.edge_in, out=3)
-        self.bf16 = False   # runtime switch (not saved): bfloat16 network for fast inference
         self.register_buffer("vel_scale", torch.tensor(float(vel_scale)))
         self.register_buffer("radius", torch.tensor(float(radius)))
         self.register_buffer("bounds", torch.tensor(self.config["bounds"], dtype=torch.float32))
         self.register_buffer("kind_of_class", torch.tensor(class_materials(classes, self.materials)))
         self.register_buffer("_eye", torch.eye(self.n_types), persistent=False)
+
+    @property
+    def bf16(self) -> bool:
+        """Runtime switch (not saved): the network's matrix products in bfloat16 (fast on
+        CPUs with AMX / AVX-512 BF16); features, sums and integration stay float32."""
+        return self.network.matmul_dtype == torch.bfloat16
+
+    @bf16.setter
+    def bf16(self, on: bool) -> None:
+        self.network.matmul_dtype = torch.bfloat16 if on else torch.float32
 
     @classmethod
     def from_config(cls, config: Mapping) -> ParticleSimulator:
@@ -203,12 +212,7 @@ class ParticleSimulator(nn.Module):
         pos_all = torch.cat([state.pos, window[-2]])
         x_v = self.node_features(torch.cat([state.hist, shape_hist]), types)
         x_e = self.edge_features(pos_all, types, graph.recv, send)
-        if self.bf16:
-            # bfloat16 matrix products (AMX / AVX-512 on recent CPUs); integration stays float32.
-            with torch.autocast(device_type=x_v.device.type, dtype=torch.bfloat16):
-                out = self.network(x_v, x_e, graph.recv, send, n_out=N).float()
-        else:
-            out = self.network(x_v, x_e, graph.recv, send, n_out=N)
+        out = self.network(x_v, x_e, graph.recv, send, n_out=N)
         disp = out.clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
         if self.rigid_type is not None:
             rigid = state.body >= 0

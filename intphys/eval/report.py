@@ -56,6 +56,8 @@ def write_report(path: Path, metrics: dict, figures: dict) -> Path:
               f"| dynamics training | {_f(t['dynamics_train_s'], '.1f')} s |",
               f"| dynamics rollout | {_f(t['dynamics_per_step_s'], '.5f')} s / step, "
               f"{_f(t['dynamics_per_rollout_s'], '.3f')} s / rollout |",
+              *([f"| dynamics rollout, bfloat16 products | {_f(t['dynamics_per_step_bf16_s'], '.5f')} s / step |"]
+                if t.get("dynamics_per_step_bf16_s") else []),
               f"| physics engine ({t.get('engine', 'genesis')}, same episodes) | {_f(t['engine_per_frame_s'], '.4f')} s / frame |",
               f"| learned speed-up over the engine | {_f(t['speedup_vs_engine'], '.1f')}x |", ""]
     if metrics["stability"]:

@@ -1,9 +1,10 @@
 """``python run.py stage=evaluate``: learned rollouts against the simulator's particles.
 
 For every test episode (interpolate ``test`` and ``extrapolate``, reported separately) the
-learned model and the copy-last baseline roll out from the inferred cloud of frame 0 with
-the known shape states, and every step is scored against the simulator's particles
-(Chamfer, EMD; per material). The perception error (inferred clouds vs particles), the
+learned model, the same model with bfloat16 matrix products (``learned_bf16``, for error
+against run time; ``eval.bf16_rollouts``) and the copy-last baseline roll out from the
+inferred cloud of frame 0 with the known shape states, and every step is scored against
+the simulator's particles (Chamfer, EMD; per material). The perception error (inferred clouds vs particles), the
 time of every stage, the physics engine's own time and the stiff/extreme cases are
 reported next to the errors. Outputs in ``<run dir>/eval/``: metrics.json, metrics.csv,
 report.md, error curves, error-vs-run-time plot, rollout GIFs; the same in TensorBoard.
@@ -29,7 +30,13 @@ from intphys.data.points_io import read_point_clouds
 from intphys.dynamics import inference
 from intphys.eval import plots
 from intphys.eval.report import write_csv, write_report
-from intphys.eval.rollouts import fps_indices, free_classes, hold_last, run_rollout, score_step
+from intphys.eval.rollouts import (
+    fps_indices,
+    free_classes,
+    hold_last,
+    run_rollout,
+    score_step,
+)
 
 log = logging.getLogger("intphys.evaluate")
 
@@ -38,11 +45,22 @@ def _learned(model, init_points, init_class, shape_points, horizon):
     return inference.rollout(model, init_points, init_class, shape_points, horizon, n_past=0, return_info=True)
 
 
+def _learned_bf16(model, init_points, init_class, shape_points, horizon):
+    return inference.rollout(model, init_points, init_class, shape_points, horizon, n_past=0, return_info=True,
+                             bf16=True)
+
+
 def _copy_last(model, init_points, init_class, shape_points, horizon):
     return copy_last.rollout(None, init_points, init_class, shape_points, horizon)
 
 
-METHODS = {"learned": _learned, "copy_last": _copy_last}
+METHODS = {"learned": _learned, "learned_bf16": _learned_bf16, "copy_last": _copy_last}
+
+
+def active_methods(ev: DictConfig) -> dict:
+    """The rollout methods this evaluation runs: learned (float32), copy-last, and the
+    learned model with bfloat16 matrix products unless ``eval.bf16_rollouts`` is off."""
+    return {m: fn for m, fn in METHODS.items() if m != "learned_bf16" or ev.bf16_rollouts}
 
 
 def dynamics_summary(cfg: DictConfig, index: DatasetIndex) -> dict:
@@ -87,13 +105,14 @@ def run_evaluate(cfg: DictConfig) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     bounds = np.array(index.meta["bounds_m"])
     ev = cfg.eval
-    results = {m: {} for m in METHODS}
+    methods = active_methods(ev)
+    results = {m: {} for m in methods}
     perception_err: dict[str, dict[str, float]] = {}
     engine_times, gifs, engine_name = [], {}, "genesis"
     stiff_inputs = []
     for split in ev.splits:
         paths = index.episode_paths(split)[: ev.max_episodes or None]
-        per_method = {m: [] for m in METHODS}
+        per_method = {m: [] for m in methods}
         perc = {m: [] for m in sorted(set(free.values()))}
         for path in tqdm(paths, desc=f"evaluate {split}", unit="episode"):
             ep = read_episode(path, images=False)
@@ -104,7 +123,7 @@ def run_evaluate(cfg: DictConfig) -> dict:
                 continue
             horizon = min(int(ev.horizon or ep.n_frames - 1), ep.n_frames - 1)
             shapes = {n: ep.shapes[n]["points"] for n in index.shapes}
-            for m, fn in METHODS.items():
+            for m, fn in methods.items():
                 r = run_rollout(fn, model, init_p, init_c, shapes, ep.positions, ep.class_id, horizon, free,
                                 int(ev.emd_points), bounds)
                 per_method[m].append(r)
@@ -120,7 +139,7 @@ def run_evaluate(cfg: DictConfig) -> dict:
             engine_name = ep.attrs["sim"].get("engine", "genesis")
             if split == "test" and len(stiff_inputs) < 2:
                 stiff_inputs.append((name, ep, init_p, init_c, shapes, horizon))
-        for m in METHODS:
+        for m in methods:
             results[m][split] = aggregate(per_method[m])
         perception_err[split] = {k: float(np.mean(v)) for k, v in perc.items() if v}
     stiff = stiff_cases(cfg, model, stiff_inputs, free, bounds) if ev.stiff_cases else []
@@ -140,6 +159,7 @@ def run_evaluate(cfg: DictConfig) -> dict:
         "points_per_frame_s": points.get("time_per_frame_s"),
         "dynamics_train_s": dyn.get("train_time_s"),
         "dynamics_per_step_s": learned_step,
+        "dynamics_per_step_bf16_s": _first(results.get("learned_bf16", {}), "time_per_step_s"),
         "dynamics_per_rollout_s": _first(results["learned"], "time_per_rollout_s"),
         "engine_per_frame_s": engine_step,
         "engine": engine_name,
@@ -318,6 +338,7 @@ def summary_numbers(metrics: dict) -> dict:
         "chamfer": {s: v["chamfer_mean"] for s, v in ours.items()},
         "emd": {s: v["emd_mean"] for s, v in ours.items()},
         "copy_last_chamfer": {s: v["chamfer_mean"] for s, v in base.items()},
+        "bf16_chamfer": {s: v["chamfer_mean"] for s, v in metrics["methods"].get("learned_bf16", {}).items()},
         "beats_copy_last": metrics["beats_copy_last"],
         "perception_chamfer": metrics["perception_chamfer"],
         "timings": metrics["timings"],

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from intphys.dynamics.graph import build_graph, connected_components, radius_neighbours, voxel_subsample
+from intphys.dynamics.graph import (build_graph, connected_components, radius_neighbours, squared_distances,
+                                   voxel_subsample)
 
 
 def brute_pairs(a, b, r, exclude_self):
@@ -38,6 +39,41 @@ def test_cap_keeps_the_nearest_neighbours():
     d.fill_diagonal_(float("inf"))
     kth = d.topk(5, dim=1, largest=False).values[:, -1]
     assert (d[r, s] <= kth[r] + 1e-7).all()
+
+
+def test_two_sender_kinds_are_capped_separately():
+    g = torch.Generator().manual_seed(1)
+    a = torch.rand(30, 3, generator=g) * 0.1
+    shape = torch.rand(20, 3, generator=g) * 0.1
+    r, s = radius_neighbours(a, torch.cat([a, shape]), 1.0, max_neighbours=4, exclude_self=True, split_at=30)
+    free_counts = torch.bincount(r[s < 30], minlength=30)
+    shape_counts = torch.bincount(r[s >= 30], minlength=30)
+    assert (free_counts == 4).all() and (shape_counts == 4).all()
+    assert not (r == s).any()
+    d = torch.cdist(a, shape)
+    kth = d.topk(4, dim=1, largest=False).values[:, -1]
+    sh = s >= 30
+    assert (d[r[sh], s[sh] - 30] <= kth[r[sh]] + 1e-7).all()
+
+
+def test_squared_distances_match_cdist_far_from_the_origin():
+    g = torch.Generator().manual_seed(2)
+    a, b = torch.rand(50, 3, generator=g), torch.rand(40, 3, generator=g)
+    for shift in (0.0, 1000.0):
+        a_s, b_s = a + shift, b + shift          # float32 inputs, as a scene far away has them
+        ref = torch.cdist(a_s.double(), b_s.double()).square()
+        d2 = squared_distances(a_s, b_s)
+        assert (d2 >= 0).all()
+        torch.testing.assert_close(d2.double(), ref, atol=1e-6, rtol=1e-4)
+
+
+def test_edges_are_sorted_by_receiver():
+    g = torch.Generator().manual_seed(3)
+    free, shape = torch.rand(60, 3, generator=g) * 0.3, torch.rand(15, 3, generator=g) * 0.3
+    fb = torch.tensor([0] * 35 + [1] * 25)
+    sb = torch.tensor([0] * 5 + [1] * 10)
+    graph = build_graph(free, fb, shape, sb, 0.15, 8, 2)
+    assert graph.n_edges > 0 and (graph.recv[1:] >= graph.recv[:-1]).all()
 
 
 def test_empty_and_single_point():

@@ -1,4 +1,5 @@
-"""The generic graph network: exact speed-up switches, permutation symmetry, gradients."""
+"""The generic graph network: exact speed-up switches, permutation symmetry, gradients,
+fused gathers, the inference weight cache, bfloat16 products."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import itertools
 import pytest
 import torch
 
-from intphys.dynamics.network import EncodePropagateDecode
+from intphys.dynamics.network import EdgeSegments, EncodePropagateDecode
 
 
 def random_graph(V=30, E=120, seed=0):
@@ -16,14 +17,79 @@ def random_graph(V=30, E=120, seed=0):
             torch.randint(0, V, (E,), generator=g), torch.randint(0, V, (E,), generator=g))
 
 
-@pytest.mark.parametrize("split,cache", list(itertools.product([True, False], repeat=2)))
-def test_speedups_compute_the_same_function(split, cache):
+def reference_forward(net: EncodePropagateDecode, x_v, x_e, recv, send):
+    """The module docstring's equations, written out with plain modules and loops."""
+    z_v, z_e = net.node_encoder(x_v), net.edge_encoder(x_e)
+    h = z_v
+    for _ in range(net.steps):
+        m = net.edge_propagator(z_e, h[recv], h[send])
+        agg = torch.zeros_like(h)
+        for e in range(len(recv)):
+            agg[recv[e]] += m[e]
+        h = net.node_propagator(z_v, h, agg) + h
+    return net.decoder(h)
+
+
+SWITCHES = [dict(split_edge_linear=a, cache_edge_encoding=b, fused_gathers=c)
+            for a, b, c in itertools.product([True, False], repeat=3)]
+
+
+@pytest.mark.parametrize("switches", SWITCHES, ids=lambda d: "-".join(k for k, v in d.items() if v) or "none")
+@pytest.mark.parametrize("grad", [True, False], ids=["autograd", "inference"])
+def test_speedups_compute_the_same_function(switches, grad):
     torch.manual_seed(0)
-    ref = EncodePropagateDecode(7, 5, 3, hidden=24, steps=3)
-    other = EncodePropagateDecode(7, 5, 3, hidden=24, steps=3, split_edge_linear=split, cache_edge_encoding=cache)
-    other.load_state_dict(ref.state_dict())
+    net = EncodePropagateDecode(7, 5, 3, hidden=24, steps=3, **switches)
     x_v, x_e, r, s = random_graph()
-    torch.testing.assert_close(other(x_v, x_e, r, s), ref(x_v, x_e, r, s), rtol=1e-5, atol=1e-5)
+    with torch.no_grad():
+        ref = reference_forward(net, x_v, x_e, r, s)
+    with torch.set_grad_enabled(grad):
+        out = net(x_v, x_e, r, s)
+    torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("grad", [True, False], ids=["autograd", "inference"])
+def test_linear_end_encoders_fold_into_the_edge_propagator(grad):
+    torch.manual_seed(6)
+    net = EncodePropagateDecode(7, 5, 3, hidden=24, steps=2, encoder_final_relu=False)
+    unfolded = EncodePropagateDecode(7, 5, 3, hidden=24, steps=2, encoder_final_relu=False, split_edge_linear=False)
+    unfolded.load_state_dict(net.state_dict())
+    assert net.fold and not unfolded.fold
+    x_v, x_e, r, s = random_graph()
+    with torch.no_grad():
+        ref = reference_forward(unfolded, x_v, x_e, r, s)
+    with torch.set_grad_enabled(grad):
+        torch.testing.assert_close(net(x_v, x_e, r, s), ref, rtol=1e-5, atol=1e-5)
+
+
+def test_inference_weight_cache_follows_parameter_updates():
+    torch.manual_seed(3)
+    net = EncodePropagateDecode(7, 5, 3, hidden=16, steps=2)
+    x_v, x_e, r, s = random_graph()
+    with torch.no_grad():
+        before = net(x_v, x_e, r, s)            # fills the cache
+    opt = torch.optim.SGD(net.parameters(), lr=0.1)
+    net(x_v, x_e, r, s).square().sum().backward()
+    opt.step()                                   # in-place update: the cache must not be reused
+    with torch.no_grad():
+        after = net(x_v, x_e, r, s)
+        torch.testing.assert_close(after, reference_forward(net, x_v, x_e, r, s), rtol=1e-5, atol=1e-5)
+        assert (after - before).abs().max() > 1e-4
+        other = EncodePropagateDecode(7, 5, 3, hidden=16, steps=2)
+        net.load_state_dict(other.state_dict())
+        torch.testing.assert_close(net(x_v, x_e, r, s), other(x_v, x_e, r, s))
+
+
+def test_bfloat16_products_stay_close_and_return_float32():
+    torch.manual_seed(4)
+    net = EncodePropagateDecode(7, 5, 3, hidden=32, steps=2)
+    x_v, x_e, r, s = random_graph()
+    with torch.no_grad():
+        ref = net(x_v, x_e, r, s)
+        net.matmul_dtype = torch.bfloat16
+        out = net(x_v, x_e, r, s)
+    assert out.dtype == torch.float32
+    err = (out - ref).abs().max() / ref.abs().max()
+    assert 0 < err < 0.05   # bfloat16 keeps 8 significant bits: close, not equal
 
 
 def test_permuting_nodes_and_edges_permutes_the_output():
@@ -55,3 +121,21 @@ def test_decodes_only_the_first_nodes_and_handles_no_edges():
     empty = torch.zeros(0, dtype=torch.long)
     out = net(x_v, torch.zeros(0, 5), empty, empty)
     assert out.shape == (30, 3) and torch.isfinite(out).all()
+    with torch.no_grad():
+        torch.testing.assert_close(net(x_v, torch.zeros(0, 5), empty, empty), out)
+
+
+def test_edge_segments_gather_and_sum_like_index_ops():
+    g = torch.Generator().manual_seed(5)
+    V, E, H = 9, 40, 6
+    recv = torch.randint(0, 7, (E,), generator=g).sort().values   # nodes 7, 8 receive nothing
+    send = torch.randint(0, V, (E,), generator=g)
+    edge, nodes = torch.randn(E, H, generator=g), torch.randn(V, 2 * H, generator=g)
+    with torch.no_grad():
+        seg = EdgeSegments(recv, send, V)
+        seg.set_edge_term(edge.bfloat16())                     # stored as float32
+        m = seg.gather_sum(nodes)
+        torch.testing.assert_close(m, edge.bfloat16().float() + nodes[recv, :H] + nodes[send, H:])
+        agg = seg.sum_per_receiver(m)
+        torch.testing.assert_close(agg, torch.zeros(V, H).index_add_(0, recv, m))
+        assert (agg[7:] == 0).all()

@@ -1,0 +1,50 @@
+"""Process-wide CPU settings that make many short tensor operations cheaper.
+
+PyTorch's CPU tensors come straight from the C library's ``malloc``. glibc serves blocks
+of 128 KiB and more with a fresh ``mmap`` and unmaps them on free, so every (E, 150)
+float buffer of a graph-network step is zero-filled page by page by the kernel on first
+touch. A dynamics step at 300 nodes allocates a few dozen such buffers: measured on the
+2-core machine, the allocator's page faults were a third of the step (11.2 -> 7.3 ms,
+``benchmarks/bench_dynamics.py`` prints both). Raising glibc's mmap and trim thresholds
+keeps freed blocks in the heap for reuse instead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import logging
+
+log = logging.getLogger(__name__)
+
+# mallopt parameter numbers from glibc's <malloc.h>.
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+# glibc caps the mmap threshold at 32 MiB on 64-bit systems; larger blocks still use mmap.
+MMAP_THRESHOLD = 32 * 1024 * 1024
+# Free memory at the top of the heap beyond this goes back to the system.
+TRIM_THRESHOLD = 512 * 1024 * 1024
+
+_state: dict[str, bool] = {}
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc reuse freed blocks below 32 MiB instead of unmapping them (once per process).
+
+    Returns True when the setting is active; False where the C library is not glibc
+    (macOS, musl), where it changes nothing.
+    """
+    if "tuned" in _state:
+        return _state["tuned"]
+    ok = False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = getattr(libc, "mallopt", None)
+        if mallopt is not None:
+            ok = bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+    except OSError:
+        ok = False
+    if not ok:
+        log.debug("mallopt unavailable: keeping the C library's default allocator settings")
+    _state["tuned"] = ok
+    return ok
