@@ -13,10 +13,15 @@ kernel per new row count). Prints, per size, the median over ``--repeats`` rollo
 the graph build alone (first step); the whole step as the package runs it (float32, every exact speed-up on, glibc told to keep
 freed memory: "step"); the same with bfloat16 matrix products ("bf16"); each exact
 speed-up switched off in turn (ratio to "step" in brackets): the split edge-side linear
-layer, the edge encoding once per step, the fused gathers (embedding_bag), and the
-allocator setting ("malloc default", measured in a child process, since the setting
-cannot be undone in this one); and encoders ending linear so W_e folds into Q_e
-("linear_end", another architecture), also with bfloat16 products. With ``--compile``,
+layer, the edge encoding once per step, the fused gathers (embedding_bag); and encoders
+ending linear so W_e folds into Q_e ("linear_end", another architecture), also with
+bfloat16 products; and, for "step" and "bf16", the per-step time of the very first
+rollout of the process (oneDNN compiles its kernels for each new row count then).
+
+    python -m benchmarks.bench_dynamics --allocator --threads 2   # what intphys.runtime's setting buys
+
+measures the glibc setting instead: it cannot be undone in a process, so child processes
+with and without it alternate (``--pairs`` of each) and time "step" and "bf16". With ``--compile``,
 "step" with ``torch.compile(network, dynamic=True)`` ("compiled"). Timings are
 inference (no gradient). Shared machines: the load average is printed with the table.
 """
@@ -48,8 +53,7 @@ VARIANTS = {            # name: network switches
     "no_fused": {"fused_gathers": False},            # index_select / index_add instead of embedding_bag
     "linear_end": {"encoder_final_relu": False},     # encoders end linear: W_e folds into Q_e
 }
-COLUMNS = ["bf16", "no_split", "no_cache", "neither", "no_fused", "malloc_default", "linear_end",
-           "linear_end_bf16"]
+COLUMNS = ["bf16", "no_split", "no_cache", "neither", "no_fused", "linear_end", "linear_end_bf16"]
 
 
 ROLLOUT_STEPS = 10      # steps per timed rollout: the graph changes from step to step
@@ -105,12 +109,18 @@ def compiled_simulator() -> ParticleSimulator:
     return _COMPILED["sim"]
 
 
-def interleaved_medians(fns: dict, repeats: int, warmup: int = 3) -> dict[str, float]:
+def interleaved_medians(fns: dict, repeats: int, warmup: int = 3, first: dict | None = None) -> dict[str, float]:
     """Median time of each no-argument call in ``fns``, timed round-robin so that a drifting
     machine load shifts every column alike. In each round a call runs once untimed first:
-    a rollout repeats the same step, so it is timed with its data in the caches."""
-    for fn in fns.values():
-        for _ in range(warmup):   # lazy init, weight caches, the heap growing to its working size
+    a rollout repeats the same step, so it is timed with its data in the caches. The
+    time of each call's very first run (kernels compiled, caches filled) goes into
+    ``first`` when given."""
+    for name, fn in fns.items():
+        t0 = time.perf_counter()
+        fn()
+        if first is not None:
+            first[name] = time.perf_counter() - t0
+        for _ in range(warmup - 1):   # lazy init, weight caches, the heap growing to its working size
             fn()
     times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeats):
@@ -123,7 +133,7 @@ def interleaved_medians(fns: dict, repeats: int, warmup: int = 3) -> dict[str, f
 
 
 @torch.no_grad()
-def bench_size(n_nodes: int, repeats: int, compile_network: bool = False, only_default: bool = False) -> dict:
+def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dict:
     """Seconds per rollout step of each variant (and of the first step's graph build)."""
     free, shapes = make_scene(n_nodes)
     N = len(free)
@@ -131,16 +141,17 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False, only_d
     sb = torch.zeros(shapes.shape[1], dtype=torch.long)
     fns = {}
     for name, switches in VARIANTS.items():
-        if only_default and name != "default":
-            continue
         fns[name] = rollout_fn(make_simulator(switches), free, shapes)
-        if name in ("default", "linear_end") and not only_default:
+        if name in ("default", "linear_end"):
             sim = make_simulator(switches)   # same seed, same weights
             sim.bf16 = True                  # bfloat16 products (AMX / AVX-512 BF16 where the CPU has them)
             fns["bf16" if name == "default" else "linear_end_bf16"] = rollout_fn(sim, free, shapes)
     if compile_network:
         fns["compiled"] = rollout_fn(compiled_simulator(), free, shapes)
-    row = {"nodes": n_nodes, **{k: v / ROLLOUT_STEPS for k, v in interleaved_medians(fns, repeats).items()}}
+    first: dict[str, float] = {}
+    row = {"nodes": n_nodes, **{k: v / ROLLOUT_STEPS for k, v in interleaved_medians(fns, repeats, first=first).items()}}
+    row["first"] = first["default"] / ROLLOUT_STEPS
+    row["first_bf16"] = first["bf16"] / ROLLOUT_STEPS
     first = shapes[2]   # the shapes at frame t of the first step (n_s = 3)
     row["graph"] = interleaved_medians({"g": lambda: build_graph(free, zeros, first, sb, DELTA, 32, 1)},
                                        repeats)["g"]
@@ -164,12 +175,45 @@ def profile_step(n_nodes: int, steps: int = 10) -> None:
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=12))
 
 
-def untuned_default_times(sizes: list[int], repeats: int, threads: int | None) -> dict[int, float]:
-    """The default step per size in a child process that keeps glibc's allocator defaults."""
-    cmd = [sys.executable, "-m", "benchmarks.bench_dynamics", "--child-untuned", "--repeats", str(repeats),
-           "--sizes", *map(str, sizes)] + (["--threads", str(threads)] if threads else [])
+def allocator_child(sizes: list[int], repeats: int, threads: int | None, tuned: bool) -> dict[int, dict]:
+    """{nodes: {"default": s, "bf16": s}} per step, from a child process with or without
+    ``keep_freed_memory``."""
+    cmd = [sys.executable, "-m", "benchmarks.bench_dynamics", "--child", "tuned" if tuned else "untuned",
+           "--repeats", str(repeats), "--sizes", *map(str, sizes)] + (["--threads", str(threads)] if threads else [])
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return {int(k): v for k, v in json.loads(out.strip().splitlines()[-1]).items()}
+
+
+@torch.no_grad()
+def child_times(sizes: list[int], repeats: int) -> dict[int, dict]:
+    out = {}
+    for n in sizes:
+        free, shapes = make_scene(n)
+        fns = {"default": rollout_fn(make_simulator({}), free, shapes)}
+        sim = make_simulator({})
+        sim.bf16 = True
+        fns["bf16"] = rollout_fn(sim, free, shapes)
+        out[n] = {k: v / ROLLOUT_STEPS for k, v in interleaved_medians(fns, _repeats(n, repeats)).items()}
+    return out
+
+
+def allocator_table(sizes: list[int], repeats: int, threads: int | None, pairs: int) -> None:
+    runs = {True: [], False: []}
+    for _ in range(pairs):
+        for tuned in (True, False):
+            runs[tuned].append(allocator_child(sizes, repeats, threads, tuned))
+    print(f"allocator: {pairs} child processes each, alternating; median over them of the median of "
+          f"{repeats} rollouts")
+    print("| nodes | step, glibc defaults (ms) | step, freed memory kept (ms) | x | "
+          "bf16, glibc defaults (ms) | bf16, kept (ms) | x |")
+    print("|---|---|---|---|---|---|---|")
+    for n in sizes:
+        med = {(t, k): statistics.median(r[n][k] for r in runs[t]) for t in runs for k in ("default", "bf16")}
+        cells = []
+        for k in ("default", "bf16"):
+            cells += [f"{1e3 * med[False, k]:.2f}", f"{1e3 * med[True, k]:.2f}",
+                      f"{med[False, k] / med[True, k]:.2f}x"]
+        print(f"| {n} | " + " | ".join(cells) + " |", flush=True)
 
 
 def _repeats(n: int, repeats: int) -> int:
@@ -184,13 +228,20 @@ def main(argv=None) -> None:
     ap.add_argument("--compile", action="store_true", help="add a torch.compile column (compiles once)")
     ap.add_argument("--profile", type=int, default=None, metavar="NODES",
                     help="instead of the table: profile the default step at NODES nodes")
-    ap.add_argument("--child-untuned", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--allocator", action="store_true",
+                    help="instead of the table: glibc's defaults against intphys.runtime.keep_freed_memory")
+    ap.add_argument("--pairs", type=int, default=3, help="child processes per allocator setting")
+    ap.add_argument("--child", choices=["tuned", "untuned"], help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    if args.child_untuned:   # the "malloc default" column: print {nodes: seconds} as JSON
-        print(json.dumps({n: bench_size(n, _repeats(n, args.repeats), only_default=True)["default"]
-                          for n in args.sizes}))
+    if args.child:   # one --allocator measurement: print {nodes: {variant: seconds}} as JSON
+        if args.child == "tuned":
+            keep_freed_memory()
+        print(json.dumps(child_times(args.sizes, args.repeats)))
+        return
+    if args.allocator:
+        allocator_table(args.sizes, args.repeats, args.threads, args.pairs)
         return
     keep_freed_memory()
     if args.profile:
@@ -199,17 +250,16 @@ def main(argv=None) -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
           f"load average {load:.2f}, median of {args.repeats}")
-    untuned = untuned_default_times(args.sizes, args.repeats, args.threads)
     cols = COLUMNS + (["compiled"] if args.compile else [])
     print("| nodes | edges | avg neighbours | graph (ms) | step (ms) | "
-          + " | ".join(f"{c} (ms, x step)" for c in cols) + " |")
-    print("|" + "---|" * (5 + len(cols)))
+          + " | ".join(f"{c} (ms, x step)" for c in cols) + " | first rollout: step, bf16 (ms) |")
+    print("|" + "---|" * (6 + len(cols)))
     for n in args.sizes:
         r = bench_size(n, _repeats(n, args.repeats), args.compile)
-        r["malloc_default"] = untuned[n]
         cells = [f"{1e3 * r[c]:.2f} ({r[c] / r['default']:.2f}x)" for c in cols]
         print(f"| {n} | {r['edges']} | {r['avg_neighbours']:.1f} | {1e3 * r['graph']:.2f} | "
-              f"{1e3 * r['default']:.2f} | " + " | ".join(cells) + " |", flush=True)
+              f"{1e3 * r['default']:.2f} | " + " | ".join(cells)
+              + f" | {1e3 * r['first']:.2f}, {1e3 * r['first_bf16']:.2f} |", flush=True)
     if args.compile:
         print(f"torch.compile: {_COMPILED['compile_s']:.1f} s once (first step), not in the table")
 

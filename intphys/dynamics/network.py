@@ -20,6 +20,21 @@ Two exact speed-ups, each switchable so the benchmark can measure what it buys:
 
 Both settings compute the same function with the same parameters (tested).
 
+Without autograd (rollouts, evaluation) three more changes leave the function as it is:
+
+- ``fused_gathers``: each message's three terms W_e z_e + b, W_r h_recv, W_s h_send are
+  summed in one ``embedding_bag`` pass over a table of edge and node rows, and the sum
+  per receiver is a second one over receiver-sorted edges (training keeps index_select /
+  index_add, whose backward is faster).
+- products go to oneDNN's fused linear (bias and ReLU in the same call), on rows padded
+  to a few bucket sizes, since oneDNN compiles a kernel for every new row count;
+- weight blocks (and their bfloat16 copies) are cut once and cached until a parameter
+  changes (``WeightCache``).
+
+``matmul_dtype = torch.bfloat16`` runs the products in bfloat16 (AMX / AVX-512 BF16 on
+recent CPUs); gathers, sums, residuals and the output stay float32. Not the same
+function: close (tested), and the evaluation reports both (``learned_bf16``).
+
 ``encoder_final_relu=False`` ends Q_v and Q_e with a linear layer (ReLU only between
 layers). Then W_e z_e is linear in the last hidden layer of Q_e, and with the split the
 two matrices are folded into one (W_e W_3, computed once per forward): one H x H product
