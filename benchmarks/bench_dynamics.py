@@ -13,7 +13,8 @@ kernel per new row count). Prints, per size, the median over ``--repeats`` rollo
 the graph build alone (first step); the whole step as the package runs it (float32, every exact speed-up on, glibc told to keep
 freed memory: "step"); the same with bfloat16 matrix products ("bf16"); each exact
 speed-up switched off in turn (ratio to "step" in brackets): the split edge-side linear
-layer, the edge encoding once per step, the fused gathers (embedding_bag); and encoders
+layer, the edge encoding once per step, the fused gathers (embedding_bag; also with
+bfloat16 products, "no_fused_bf16", to compare with "bf16"); and encoders
 ending linear so W_e folds into Q_e ("linear_end", another architecture), also with
 bfloat16 products; and, for "step" and "bf16", the per-step time of the very first
 rollout of the process (oneDNN compiles its kernels for each new row count then).
@@ -53,7 +54,8 @@ VARIANTS = {            # name: network switches
     "no_fused": {"fused_gathers": False},            # index_select / index_add instead of embedding_bag
     "linear_end": {"encoder_final_relu": False},     # encoders end linear: W_e folds into Q_e
 }
-COLUMNS = ["bf16", "no_split", "no_cache", "neither", "no_fused", "linear_end", "linear_end_bf16"]
+BF16_TWINS = {"default": "bf16", "no_fused": "no_fused_bf16", "linear_end": "linear_end_bf16"}
+COLUMNS = ["bf16", "no_split", "no_cache", "neither", "no_fused", "no_fused_bf16", "linear_end", "linear_end_bf16"]
 
 
 ROLLOUT_STEPS = 10      # steps per timed rollout: the graph changes from step to step
@@ -142,10 +144,10 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
     fns = {}
     for name, switches in VARIANTS.items():
         fns[name] = rollout_fn(make_simulator(switches), free, shapes)
-        if name in ("default", "linear_end"):
+        if name in BF16_TWINS:
             sim = make_simulator(switches)   # same seed, same weights
             sim.bf16 = True                  # bfloat16 products (AMX / AVX-512 BF16 where the CPU has them)
-            fns["bf16" if name == "default" else "linear_end_bf16"] = rollout_fn(sim, free, shapes)
+            fns[BF16_TWINS[name]] = rollout_fn(sim, free, shapes)
     if compile_network:
         fns["compiled"] = rollout_fn(compiled_simulator(), free, shapes)
     first: dict[str, float] = {}

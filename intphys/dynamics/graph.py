@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-# Receiver rows per distance block: bounds the (rows, senders) matrix for large clouds.
+# Receiver rows per distance block: bounds the (rows, senders) matrix for large clouds
+# (1024 rows built the 5000-node graph faster than 2048 on the 2-core machine).
 _ROW_CHUNK = 1024
 
 

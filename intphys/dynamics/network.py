@@ -76,10 +76,12 @@ def bucket_rows(n: int) -> int:
 
 def pad_rows(x: torch.Tensor, rows: int) -> torch.Tensor:
     """x (n, ...) with zero rows appended up to ``rows`` (x itself when it has them)."""
-    if len(x) == rows:
+    n = len(x)
+    if n == rows:
         return x
-    out = x.new_zeros(rows, *x.shape[1:])
-    out[:len(x)] = x
+    out = x.new_empty(rows, *x.shape[1:])
+    out[:n] = x
+    out[n:] = 0
     return out
 
 

@@ -4,11 +4,12 @@ fused gathers, the inference weight cache, bfloat16 products."""
 from __future__ import annotations
 
 import itertools
+import math
 
 import pytest
 import torch
 
-from intphys.dynamics.network import EdgeSegments, EncodePropagateDecode
+from intphys.dynamics.network import EdgeSegments, EncodePropagateDecode, bucket_rows, pad_rows
 
 
 def random_graph(V=30, E=120, seed=0):
@@ -59,6 +60,26 @@ def test_linear_end_encoders_fold_into_the_edge_propagator(grad):
         ref = reference_forward(unfolded, x_v, x_e, r, s)
     with torch.set_grad_enabled(grad):
         torch.testing.assert_close(net(x_v, x_e, r, s), ref, rtol=1e-5, atol=1e-5)
+
+
+def test_large_graphs_take_the_padded_onednn_path_and_agree():
+    torch.manual_seed(7)
+    net = EncodePropagateDecode(7, 5, 3, hidden=24, steps=2)
+    x_v, x_e, r, s = random_graph(V=1500, E=3000)   # above ONEDNN_MIN_ROWS: padded, fused
+    with torch.no_grad():
+        ref = reference_forward(net, x_v, x_e, r, s)
+        for n_out in (1500, 1100):
+            torch.testing.assert_close(net(x_v, x_e, r, s, n_out=n_out), ref[:n_out], rtol=1e-4, atol=1e-5)
+
+
+def test_bucket_rows_are_few_fixed_sizes():
+    sizes = [bucket_rows(n) for n in range(1, 20000)]
+    assert all(b >= n and b <= max(64, 1.125 * n) for n, b in zip(range(1, 20000), sizes))
+    assert all(bucket_rows(b) == b for b in sizes)
+    assert len(set(sizes)) <= 8 * math.log2(20000 / 64) + 2      # eight per doubling above 64
+    x = torch.randn(5, 3)
+    p = pad_rows(x, 8)
+    assert p.shape == (8, 3) and torch.equal(p[:5], x) and (p[5:] == 0).all() and pad_rows(x, 5) is x
 
 
 def test_inference_weight_cache_follows_parameter_updates():
