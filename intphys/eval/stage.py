@@ -4,9 +4,9 @@ For every test episode (interpolate ``test`` and ``extrapolate``, reported separ
 learned model, the same model with bfloat16 matrix products (``learned_bf16``, for error
 against run time; ``eval.bf16_rollouts``) and the copy-last baseline roll out from the
 inferred cloud of frame 0 with the known shape states, and every step is scored against
-the simulator's particles (Chamfer, EMD; per material). The perception error (inferred clouds vs particles), the
-time of every stage, the physics engine's own time and the stiff/extreme cases are
-reported next to the errors. Outputs in ``<run dir>/eval/``: metrics.json, metrics.csv,
+the simulator's particles (Chamfer, EMD; per material). The perception error (inferred
+clouds vs particles), the time of every stage, the physics engine's own time and the
+stiff/extreme cases are reported next to the errors. Outputs in ``<run dir>/eval/``: metrics.json, metrics.csv,
 report.md, error curves, error-vs-run-time plot, rollout GIFs; the same in TensorBoard.
 """
 
@@ -30,13 +30,7 @@ from intphys.data.points_io import read_point_clouds
 from intphys.dynamics import inference
 from intphys.eval import plots
 from intphys.eval.report import write_csv, write_report
-from intphys.eval.rollouts import (
-    fps_indices,
-    free_classes,
-    hold_last,
-    run_rollout,
-    score_step,
-)
+from intphys.eval.rollouts import fps_indices, free_classes, hold_last, run_rollout, score_step
 
 log = logging.getLogger("intphys.evaluate")
 
