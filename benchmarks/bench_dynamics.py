@@ -2,6 +2,7 @@
 
     python -m benchmarks.bench_dynamics [--sizes 300 700 2000 5000] [--repeats 15] [--threads 2] [--compile]
     python -m benchmarks.bench_dynamics --profile 300 --threads 1     # where the default step's time goes
+    python -m benchmarks.bench_dynamics --device cuda                 # the table on a GPU (synchronised timers)
 
 A synthetic FluidPour-like scene: 80 % of the nodes are free points in a cube whose
 density gives about 25 neighbours within delta (the paper's 20-30), 20 % are shape points
@@ -76,22 +77,39 @@ def make_scene(n_nodes: int, seed: int = 0, steps: int = ROLLOUT_STEPS, n_histor
     return free, shapes
 
 
+DEVICE = torch.device("cpu")   # --device
+
+
+def synchronize() -> None:
+    """Wait for queued GPU work, so that a timer measures it (no-op on the CPU)."""
+    if DEVICE.type == "cuda":
+        torch.cuda.synchronize(DEVICE)
+
+
 def make_simulator(switches: dict) -> ParticleSimulator:
     torch.manual_seed(0)
     net = {"_target_": "intphys.dynamics.network.EncodePropagateDecode", "hidden": 150, "steps": 2,
            "encoder_layers": 3, **switches}
     return ParticleSimulator(classes=["background", "fluid", "container"], materials=["fluid"], n_history=3,
                              radius=DELTA, max_neighbours=32, network=net, vel_scale=0.005,
-                             bounds=[[-5.0, -5.0, -5.0], [5.0, 5.0, 5.0]]).eval()
+                             bounds=[[-5.0, -5.0, -5.0], [5.0, 5.0, 5.0]]).eval().to(DEVICE)
 
 
 def rollout_fn(sim: ParticleSimulator, free: torch.Tensor, shapes: torch.Tensor, steps: int = ROLLOUT_STEPS):
     """A ``steps``-step rollout of ``sim`` from zero history, as a no-argument call. The
     untrained network moves the points a little every step, so each step has its own
     graph (edge count) as in a real rollout; time per step = call time / steps."""
-    zeros = torch.zeros(len(free), dtype=torch.long)
-    shape_batch = torch.zeros(shapes.shape[1], dtype=torch.long)
-    return partial(sim.rollout, sim.init_state(free, zeros, zeros), shapes, shape_batch, 1, steps)
+    free, shapes = free.to(DEVICE), shapes.to(DEVICE)
+    zeros = torch.zeros(len(free), dtype=torch.long, device=DEVICE)
+    shape_batch = torch.zeros(shapes.shape[1], dtype=torch.long, device=DEVICE)
+    roll = partial(sim.rollout, sim.init_state(free, zeros, zeros), shapes, shape_batch, 1, steps)
+
+    def run():
+        out = roll()
+        synchronize()
+        return out
+
+    return run
 
 
 _COMPILED: dict = {}
@@ -139,8 +157,6 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
     """Seconds per rollout step of each variant (and of the first step's graph build)."""
     free, shapes = make_scene(n_nodes)
     N = len(free)
-    zeros = torch.zeros(N, dtype=torch.long)
-    sb = torch.zeros(shapes.shape[1], dtype=torch.long)
     fns = {}
     for name, switches in VARIANTS.items():
         fns[name] = rollout_fn(make_simulator(switches), free, shapes)
@@ -154,10 +170,17 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
     row = {"nodes": n_nodes, **{k: v / ROLLOUT_STEPS for k, v in interleaved_medians(fns, repeats, first=first).items()}}
     row["first"] = first["default"] / ROLLOUT_STEPS
     row["first_bf16"] = first["bf16"] / ROLLOUT_STEPS
-    first = shapes[2]   # the shapes at frame t of the first step (n_s = 3)
-    row["graph"] = interleaved_medians({"g": lambda: build_graph(free, zeros, first, sb, DELTA, 32, 1)},
-                                       repeats)["g"]
-    g = build_graph(free, zeros, first, sb, DELTA, 32, 1)
+    free_d, first = free.to(DEVICE), shapes[2].to(DEVICE)   # shapes at frame t of the first step (n_s = 3)
+    zeros = torch.zeros(N, dtype=torch.long, device=DEVICE)
+    sb = torch.zeros(len(first), dtype=torch.long, device=DEVICE)
+
+    def graph():
+        g = build_graph(free_d, zeros, first, sb, DELTA, 32, 1)
+        synchronize()
+        return g
+
+    row["graph"] = interleaved_medians({"g": graph}, repeats)["g"]
+    g = graph()
     row["edges"] = g.n_edges
     row["avg_neighbours"] = g.avg_neighbours()
     return row
@@ -227,6 +250,8 @@ def main(argv=None) -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[300, 700, 2000, 5000])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    ap.add_argument("--device", choices=["cpu", "cuda"], default="cpu",
+                    help="where the rollouts run (cuda: the table, timed with synchronisation)")
     ap.add_argument("--compile", action="store_true", help="add a torch.compile column (compiles once)")
     ap.add_argument("--profile", type=int, default=None, metavar="NODES",
                     help="instead of the table: profile the default step at NODES nodes")
@@ -237,6 +262,13 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.device == "cuda":
+        if not torch.cuda.is_available():
+            ap.error("--device cuda: no CUDA device here (torch.cuda.is_available() is False)")
+        if args.allocator or args.profile or args.compile:
+            ap.error("--device cuda times the table only (no --allocator, --profile or --compile)")
+        global DEVICE
+        DEVICE = torch.device("cuda")
     if args.child:   # one --allocator measurement: print {nodes: {variant: seconds}} as JSON
         if args.child == "tuned":
             keep_freed_memory()
@@ -250,7 +282,8 @@ def main(argv=None) -> None:
         profile_step(args.profile)
         return
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
+    where = torch.cuda.get_device_name(DEVICE) if DEVICE.type == "cuda" else "CPU"
+    print(f"torch {torch.__version__}, {where}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
           f"load average {load:.2f}, median of {args.repeats}")
     cols = COLUMNS + (["compiled"] if args.compile else [])
     print("| nodes | edges | avg neighbours | graph (ms) | step (ms) | "
