@@ -1,7 +1,8 @@
-"""Time of one dynamics rollout step (graph build + features + network) on the CPU.
+"""Time of one dynamics rollout step (graph build + features + network) on the CPU or a GPU.
 
     python -m benchmarks.bench_dynamics [--sizes 300 700 2000 5000] [--repeats 15] [--threads 2] [--compile]
     python -m benchmarks.bench_dynamics --profile 300 --threads 1     # where the default step's time goes
+    python -m benchmarks.bench_dynamics --allocator --threads 2       # what intphys.runtime's setting buys
     python -m benchmarks.bench_dynamics --device cuda                 # the table on a GPU (synchronised timers)
 
 A synthetic FluidPour-like scene: 80 % of the nodes are free points in a cube whose
@@ -10,22 +11,23 @@ on a plate beneath it; the paper's network (hidden 150, 3-layer encoders, L = 2)
 Every timing is a 10-step rollout divided by 10: the points move, so every step builds a
 new graph with its own edge count, as in a real rollout (a benchmark that repeats one
 step with fixed sizes hides costs that depend on the shapes, such as oneDNN compiling a
-kernel per new row count). Prints, per size, the median over ``--repeats`` rollouts of:
-the graph build alone (first step); the whole step as the package runs it (float32, every exact speed-up on, glibc told to keep
-freed memory: "step"); the same with bfloat16 matrix products ("bf16"); each exact
-speed-up switched off in turn (ratio to "step" in brackets): the split edge-side linear
-layer, the edge encoding once per step, the fused gathers (embedding_bag; also with
-bfloat16 products, "no_fused_bf16", to compare with "bf16"); and encoders
-ending linear so W_e folds into Q_e ("linear_end", another architecture), also with
-bfloat16 products; and, for "step" and "bf16", the per-step time of the very first
-rollout of the process (oneDNN compiles its kernels for each new row count then).
+kernel per new row count).
 
-    python -m benchmarks.bench_dynamics --allocator --threads 2   # what intphys.runtime's setting buys
+The table gives, per size, the median over ``--repeats`` rollouts of: the graph build
+alone (first step); the whole step as the package runs it (float32, every exact speed-up
+on, glibc told to keep freed memory: "step"); the same with bfloat16 matrix products
+("bf16"); each exact speed-up switched off in turn (ratio to "step" in brackets): the
+split edge-side linear layer, the edge encoding once per step, the fused gathers
+(embedding_bag; also with bfloat16 products, "no_fused_bf16", to compare with "bf16");
+encoders ending linear so W_e folds into Q_e ("linear_end", another architecture), also
+with bfloat16 products; and, for "step" and "bf16", the per-step time of the very first
+rollout of the process (oneDNN compiles its kernels for each new row count then). With
+``--compile``, "step" with ``torch.compile(network, dynamic=True)`` ("compiled"). Timings
+are inference (no gradient). Shared machines: the load average is printed with the table.
 
-measures the glibc setting instead: it cannot be undone in a process, so child processes
-with and without it alternate (``--pairs`` of each) and time "step" and "bf16". With ``--compile``,
-"step" with ``torch.compile(network, dynamic=True)`` ("compiled"). Timings are
-inference (no gradient). Shared machines: the load average is printed with the table.
+``--allocator`` measures the glibc setting instead: it cannot be undone in a process, so
+child processes with and without it alternate (``--pairs`` of each) and time "step" and
+"bf16".
 """
 
 from __future__ import annotations
@@ -170,12 +172,12 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
     row = {"nodes": n_nodes, **{k: v / ROLLOUT_STEPS for k, v in interleaved_medians(fns, repeats, first=first).items()}}
     row["first"] = first["default"] / ROLLOUT_STEPS
     row["first_bf16"] = first["bf16"] / ROLLOUT_STEPS
-    free_d, first = free.to(DEVICE), shapes[2].to(DEVICE)   # shapes at frame t of the first step (n_s = 3)
+    free_d, shapes_t = free.to(DEVICE), shapes[2].to(DEVICE)   # shapes at frame t of the first step (n_s = 3)
     zeros = torch.zeros(N, dtype=torch.long, device=DEVICE)
-    sb = torch.zeros(len(first), dtype=torch.long, device=DEVICE)
+    sb = torch.zeros(len(shapes_t), dtype=torch.long, device=DEVICE)
 
     def graph():
-        g = build_graph(free_d, zeros, first, sb, DELTA, 32, 1)
+        g = build_graph(free_d, zeros, shapes_t, sb, DELTA, 32, 1)
         synchronize()
         return g
 
