@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import logging
 
 log = logging.getLogger(__name__)
@@ -25,17 +26,14 @@ MMAP_THRESHOLD = 32 * 1024 * 1024
 # Free memory at the top of the heap beyond this goes back to the system.
 TRIM_THRESHOLD = 512 * 1024 * 1024
 
-_state: dict[str, bool] = {}
 
-
+@functools.cache
 def keep_freed_memory() -> bool:
     """Make glibc reuse freed blocks below 32 MiB instead of unmapping them (once per process).
 
     Returns True when the setting is active; False where the C library is not glibc
     (macOS, musl), where it changes nothing.
     """
-    if "tuned" in _state:
-        return _state["tuned"]
     ok = False
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
@@ -46,5 +44,4 @@ def keep_freed_memory() -> bool:
         ok = False
     if not ok:
         log.debug("mallopt unavailable: keeping the C library's default allocator settings")
-    _state["tuned"] = ok
     return ok

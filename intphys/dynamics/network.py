@@ -292,26 +292,26 @@ class EncodePropagateDecode(nn.Module):
                     edge_const = self._edge_const(x_e, z_e)[:E]
                     if fused:
                         segments.set_edge_term(edge_const)
+            H = h.shape[1]
             if fused:
                 # Per-node products, gathered per edge: V*H^2 instead of E*H^2 multiply-adds;
                 # the three terms of each message are summed in one gather pass.
-                nodes = self._node_products(h)
-                m = segments.gather_sum(nodes[:, :2 * h.shape[1]]).relu_()
+                nodes = self._node_products(h)                     # [W_r h | W_s h | W_v1 h]
+                m = segments.gather_sum(nodes[:, :2 * H]).relu_()
                 agg = segments.sum_per_receiver(m)
-                u = node_const + nodes[:, 2 * h.shape[1]:]
-                u += self._block("P_v", self.node_propagator, 2, agg)
-                h = u.relu_() + h
-                continue
-            if split:
+                own = nodes[:, 2 * H:]
+            elif split:
                 m = self._block("P_e", self.edge_propagator, 1, h).index_select(0, recv)
                 m += edge_const
                 m += self._block("P_e", self.edge_propagator, 2, h).index_select(0, send)
                 m = m.relu_()
+                agg = m.new_zeros(V, H).index_add_(0, recv, m)
+                own = self._block("P_v", self.node_propagator, 1, h)
             else:
                 m = self._full("P_e", self.edge_propagator, [z_e.to(h.dtype), h[recv], h[send]])
-            agg = m.new_zeros(V, m.shape[1]).index_add_(0, recv, m)
+                agg = m.new_zeros(V, H).index_add_(0, recv, m)
             if split:
-                u = node_const + self._block("P_v", self.node_propagator, 1, h)
+                u = node_const + own
                 u += self._block("P_v", self.node_propagator, 2, agg)
                 h = u.relu_() + h
             else:

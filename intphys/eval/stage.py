@@ -16,6 +16,7 @@ import copy
 import json
 import logging
 import statistics
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -35,20 +36,16 @@ from intphys.eval.rollouts import fps_indices, free_classes, hold_last, run_roll
 log = logging.getLogger("intphys.evaluate")
 
 
-def _learned(model, init_points, init_class, shape_points, horizon):
-    return inference.rollout(model, init_points, init_class, shape_points, horizon, n_past=0, return_info=True)
-
-
-def _learned_bf16(model, init_points, init_class, shape_points, horizon):
+def _learned(model, init_points, init_class, shape_points, horizon, bf16: bool = False):
     return inference.rollout(model, init_points, init_class, shape_points, horizon, n_past=0, return_info=True,
-                             bf16=True)
+                             bf16=bf16)
 
 
 def _copy_last(model, init_points, init_class, shape_points, horizon):
     return copy_last.rollout(None, init_points, init_class, shape_points, horizon)
 
 
-METHODS = {"learned": _learned, "learned_bf16": _learned_bf16, "copy_last": _copy_last}
+METHODS = {"learned": _learned, "learned_bf16": partial(_learned, bf16=True), "copy_last": _copy_last}
 
 
 def active_methods(ev: DictConfig) -> dict:
