@@ -93,7 +93,7 @@ def make_simulator(switches: dict) -> ParticleSimulator:
     net = {"_target_": "intphys.dynamics.network.EncodePropagateDecode", "hidden": 150, "steps": 2,
            "encoder_layers": 3, **switches}
     return ParticleSimulator(classes=["background", "fluid", "container"], materials=["fluid"], n_history=3,
-                             radius=DELTA, max_neighbours=32, network=net, vel_scale=0.005,
+                             radius=DELTA, max_neighbours=32, network=net, vel_scale=0.005, acc_scale=0.005,
                              bounds=[[-5.0, -5.0, -5.0], [5.0, 5.0, 5.0]]).eval().to(DEVICE)
 
 

@@ -56,7 +56,9 @@ eval:
   splits: [test, extrapolate]
   emd_points: 256          # EMD on equal-size sets: both sides FPS-thinned to min(this, |pred|, |true|)
   max_episodes: null       # per split (null: all)
-  videos: true             # one rollout GIF per split (predicted vs true, camera 0)
+  videos: true             # one rollout GIF per split (predicted beside the simulator, 3-D view)
+  save_rollouts: true      # every method's predicted clouds in eval/rollouts/<split>/<episode>.h5
+  tie_tolerance: 0.01      # learned within 1 % of copy-last's Chamfer: a tie, not a win
   bf16_rollouts: true      # also roll out with bfloat16 matrix products ("learned_bf16"): error vs time
   stiff_cases: [long_horizon, fast_actions, dense_cloud, sparse_cloud]
   fast_actions_settings: [env4]  # one trajectory each, generated with 2x the action speed

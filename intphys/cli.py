@@ -78,7 +78,8 @@ def pipeline_summary(cfg: DictConfig, r: dict) -> str:
     for split, v in ev.get("chamfer", {}).items():
         lines.append(f"  {split:<18} {_fmt(v):>9}  {_fmt(ev['copy_last_chamfer'].get(split)):>9}"
                      + (f"  {_fmt(bf16.get(split)):>12}" if bf16 else "")
-                     + f"   {'beats copy-last' if ev['beats_copy_last'].get(split) else 'does NOT beat copy-last'}")
+                     + f"   {ev['versus_copy_last'].get(split, '-')}")
+    lines += motion_summary(ev)
     for split, v in ev.get("perception_chamfer", {}).items():
         lines.append(f"perception Chamfer {split}: " + ", ".join(f"{k} {_fmt(x)}" for k, x in v.items()))
     lines.append(f"dynamics {_fmt(t.get('dynamics_per_step_s'), '.4f')} s/step vs engine "
@@ -91,6 +92,22 @@ def pipeline_summary(cfg: DictConfig, r: dict) -> str:
     if "report" in ev:
         lines.append(f"report: {ev['report']}")
     return "\n".join(lines)
+
+
+def motion_summary(ev: dict) -> list[str]:
+    """The evaluation's late-third Chamfer, motion ratio and scene-quantity error, per split."""
+    if "late_chamfer" not in ev:
+        return []
+    lines = ["late-third Chamfer    learned    copy-last  perception floor"]
+    for split, v in ev.get("late_chamfer", {}).items():
+        lines.append(f"  {split:<18} {_fmt(v):>9}  {_fmt(ev['copy_last_late_chamfer'].get(split)):>9}"
+                     f"  {_fmt(ev['floor_late_chamfer'].get(split)):>16}")
+    lines.append("learned               motion ratio (1 = as simulated)  last-frame error")
+    for split, ratios in ev.get("motion_ratio", {}).items():
+        motion = ", ".join(f"{m} {_fmt(x, '.2f')}" for m, x in ratios.items()) or "-"
+        errors = ", ".join(f"{q} {_fmt(x)}" for q, x in ev["quantity_last_error"].get(split, {}).items()) or "-"
+        lines.append(f"  {split:<18}  {motion:<32} {errors}")
+    return lines
 
 
 class _DropAdverts(logging.Filter):

@@ -71,6 +71,7 @@ def validate(cfg: DictConfig) -> None:
     validate_scenario(cfg.scenario)
     validate_generate(cfg.generate)
     validate_eval(cfg.eval)
+    validate_dynamics(cfg.dynamics)
 
 
 def _optional_positive_int(cfg: DictConfig, key: str) -> None:
@@ -96,6 +97,33 @@ def validate_eval(ev: DictConfig) -> None:
     _positive_int(ev, "emd_points")
     _bool(ev, "videos")
     _bool(ev, "bf16_rollouts")
+    _bool(ev, "save_rollouts")
+    tol = _get(ev, "tie_tolerance")
+    _require(isinstance(tol, (int, float)) and not isinstance(tol, bool) and 0 <= tol < 1,
+             "eval.tie_tolerance", tol, "a relative tolerance in [0, 1)")
+
+
+def _non_negative_float(cfg: DictConfig, key: str) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0
+             and math.isfinite(value), _path(cfg, key), value, "a finite number >= 0")
+
+
+def validate_dynamics(d: DictConfig) -> None:
+    """The dynamics keys the training recipe reads (docs/dynamics.md)."""
+    _positive_int(d, "n_history")
+    _bool(d, "gravity_prior")
+    _positive_int(d.network, "hidden")
+    _positive_int(d.network, "steps")
+    _one_of(d.data, "source", ("inferred", "particles"))
+    _bool(d.data, "burn_in")
+    _bool(d.data, "observed_history")
+    _non_negative_float(d.data, "input_noise_m")
+    _positive_int(d.data, "horizon")
+    _positive_int(d.data, "batch_size")
+    factor = _get(d.loss, "d_min_factor")
+    if factor is not None:
+        _positive_float(d.loss, "d_min_factor")
 
 
 ENGINES = ("genesis", "analytic")
@@ -117,7 +145,7 @@ def validate_scale(scale: DictConfig) -> None:
     for key in ("trajectories_per_setting", "frames", "views", "resolution", "shape_points"):
         _positive_int(scale, key)
     _require(scale.frames >= 3, "scale.frames", scale.frames, "an integer >= 3 (velocities need history)")
-    for key in ("particle_count_factor", "substep_factor", "grid_resolution_factor"):
+    for key in ("particle_count_factor", "substep_factor", "grid_resolution_factor", "fps_ratio_factor"):
         _positive_float(scale, key)
     _require(scale.particle_count_factor <= 1.0, "scale.particle_count_factor", scale.particle_count_factor,
              "a number in (0, 1]")
@@ -187,6 +215,14 @@ def grid_extent_m(sc: DictConfig) -> float:
 def grid_resolution(sc: DictConfig, scale: DictConfig) -> int:
     """Grid points per edge at this scale (the paper's resolution x the scale's factor)."""
     return max(4, int(round(sc.grid.resolution * scale.grid_resolution_factor)))
+
+
+def fps_ratio(sc: DictConfig, scale: DictConfig) -> float:
+    """Share of the read-out points farthest point sampling keeps: the scene's (paper)
+    ratio x the scale's ``fps_ratio_factor``, at most 1. A coarser grid has fewer
+    occupied cells, so a coarse scale keeps a larger share to reach graphs of a few
+    hundred nodes (docs/dynamics.md)."""
+    return min(1.0, float(sc.fps_ratio) * float(scale.get("fps_ratio_factor", 1.0)))
 
 
 def n_views(scale: DictConfig, sc: DictConfig) -> int:

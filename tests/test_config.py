@@ -44,6 +44,13 @@ def test_unknown_scenario_names_the_available_options():
     ("eval.horizon", 0, "eval.horizon=0"),
     ("eval.emd_points", -1, "eval.emd_points=-1"),
     ("eval.bf16_rollouts", "yes", "eval.bf16_rollouts='yes'"),
+    ("eval.tie_tolerance", 1.5, "eval.tie_tolerance=1.5"),
+    ("dynamics.network.hidden", 0, "dynamics.network.hidden=0"),
+    ("dynamics.data.source", "lidar", "dynamics.data.source='lidar'"),
+    ("dynamics.data.burn_in", "sometimes", "dynamics.data.burn_in='sometimes'"),
+    ("dynamics.data.input_noise_m", -0.001, "dynamics.data.input_noise_m=-0.001"),
+    ("dynamics.loss.d_min_factor", 0.0, "dynamics.loss.d_min_factor=0.0"),
+    ("scale.fps_ratio_factor", 0.0, "scale.fps_ratio_factor=0.0"),
 ])
 def test_bad_value_names_key_and_allowed(key, value, expect):
     cfg = compose_cfg()

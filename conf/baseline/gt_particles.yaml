@@ -1,14 +1,23 @@
 # @package _global_
-# Ground-truth-particle baseline (DPI-Net's setting): the same dynamics model trained on
-# the simulator's particles with correspondence: free points start from their observed
-# velocities and the loss is the distance to the corresponding particles.
+# Ground-truth-particle baseline (DPI-Net's setting), the upper reference of the results:
+# the same dynamics model trained on the simulator's particles with correspondence. Free
+# points start from their observed velocities (at frame 0: at rest, as in the
+# evaluation), training perturbs that history with random-walk noise, and the loss is the
+# squared distance to the corresponding particles in units of g dt^2 (losses.py). Training
+# and evaluation use the same particle subset of an episode (pointclouds.particle_subset).
 baseline:
   name: gt_particles
 dynamics:
   data:
     source: particles
     observed_history: true
-    max_particles: 2000         # bounds the graph at scale=paper
+    # A cap of ~300 nodes, the paper's graph size for the fluids: a training step on all
+    # 648 small-scale FluidPour particles took 1.3 s against 0.4 s at 300, and 300 reached
+    # a validation motion ratio of 1.10 in 4 minutes (docs/dynamics.md).
+    max_particles: ${scale.gt_max_particles}
+    # 1 mm/frame: a tenth of the median particle speed (1 cm/frame) at 30 frames/s.
+    input_noise_m: 0.001
+    horizon: 2
   loss:
     chamfer_weight: 0.0
     spacing: false

@@ -4,6 +4,7 @@
 # (paper units x unit_m); normalisation statistics from the training data.
 name: dpi
 n_history: 3                  # n_s: velocities per node (shape points carry theirs)
+gravity_prior: false          # add the known gravity to the predicted acceleration (physics.py)
 
 network:
   _target_: intphys.dynamics.network.EncodePropagateDecode
@@ -26,15 +27,18 @@ loss:
   chamfer_weight: 1.0
   spacing: true               # the spacing loss (supplement 1.1): pairs closer than d_min
   spacing_weight: 10.0
+  d_min_factor: 0.5           # d_min = this x the training clouds' median neighbour distance (null: scenario.d_min)
   emd_weight: 0.0             # optional EMD term (exact, linear assignment)
   position_weight: 0.0        # needs correspondence (ground-truth-particle baseline)
 
 data:
   source: inferred            # inferred | particles (ground-truth-particle baseline)
   observed_history: false     # free points start from observed velocities (needs particles)
+  input_noise_m: 0.0          # random-walk noise on observed history in training (m/frame)
   horizon: 5                  # training rollout steps
   val_horizon: 10
   start_stride: 1             # spacing of rollout start frames
+  burn_in: false              # start every window at frame 0, warm up to t0 without loss
   batch_size: 4
   max_particles: null         # cap for source=particles
   num_workers: 0

@@ -11,6 +11,8 @@ scale:
   substep_factor: 1.0
   shape_points: 400               # points sampled on each known shape's surface
   grid_resolution_factor: 1.0
+  fps_ratio_factor: 1.0          # x scenario.fps_ratio (the paper keeps 5 % / 10 %)
+  gt_max_particles: 2000          # particles per episode of the ground-truth-particle baseline
 device: auto
 perception: {}
 dynamics: {}

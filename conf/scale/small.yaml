@@ -8,8 +8,15 @@ scale:
   resolution: 64
   particle_count_factor: 0.125
   substep_factor: 1.0
-  shape_points: 96               # points sampled on each known shape's surface
+  # Points sampled on each known shape's surface (inner and outer faces): 96 left the
+  # container walls 3-5 cm apart, coarser than the 14 mm liquid they hold.
+  shape_points: 384
   grid_resolution_factor: 0.6
+  # x scenario.fps_ratio (FluidPour 5 % -> 40 %, the others 10 % -> 80 %): the 0.6x grid has
+  # about a fifth of the paper's cells, and at 5 % FluidPour kept 13-35 points
+  # with 6.9 neighbours, too few to carry a pour; at 40 %: a few hundred (docs/dynamics.md).
+  fps_ratio_factor: 8.0
+  gt_max_particles: 300          # particles per episode of the ground-truth-particle baseline
 perception:
   field:
     width: 128
@@ -42,13 +49,19 @@ dynamics:
     # without neighbours (supplement 2.2 picks delta for 20-30), so it is doubled here
     # (a factor of its own: the delta ablations still scale it by their delta_scale).
     scale_delta_factor: 2.0
-  # Well within the 3 minutes the default run leaves the stage on 2 CPU cores.
+    # 20 nearest senders per kind: 31-34 neighbours per point measured in training at
+    # this scale (paper: 20-30). The cap sets the cost: on 648 particles a training step
+    # took 1.30 s with 32 and 0.84 s with 16 (one thread).
+    max_neighbours: 20
   data:
-    horizon: 4
+    horizon: 3
     val_horizon: 8
     start_stride: 2             # every other start frame: neighbouring windows overlap anyway
   optimizer:
-    lr: 1.0e-3                  # 12 short epochs: 10x the paper's rate
-  epochs: {fluid_pour: 12, fluid_cube_shake: 12, granular_push: 12}
-  max_time_s: 170               # safety net: stop and keep the best checkpoint
-  num_threads: 1                # a few hundred points: one thread is faster than two
+    lr: 1.0e-3                  # minutes of training: 10x the paper's rate
+  # The wall-clock budget decides (Lightning Timer; the best checkpoint is kept); the
+  # epoch cap only bounds a fast machine. 240 s: the ground-truth-particle model reached
+  # its validation motion ratio of ~1 within it (docs/dynamics.md, the training curve).
+  epochs: {fluid_pour: 40, fluid_cube_shake: 40, granular_push: 40}
+  max_time_s: 240
+  num_threads: 2                # hundreds of points per cloud now: the second core pays

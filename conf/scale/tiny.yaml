@@ -10,6 +10,8 @@ scale:
   substep_factor: 1.0
   shape_points: 48               # points sampled on each known shape's surface
   grid_resolution_factor: 0.5
+  fps_ratio_factor: 1.0
+  gt_max_particles: 2000          # particles per episode of the ground-truth-particle baseline
 perception:
   field:
     width: 32

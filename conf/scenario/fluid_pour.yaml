@@ -8,6 +8,7 @@ materials: [fluid]              # free matter the dynamics model predicts
 shapes: [source_container, target_container]   # known (actuated or static) shapes
 classes: [background, fluid, source_container, target_container]   # mask ids 0..3
 cubes: false
+quantities: [poured_fraction]   # what the evaluation measures, predicted vs simulator (intphys/eval/quantities.py)
 fluid:
   particle_size_m: 0.007        # at scale=paper; smaller scales coarsen it
   viscosity: 0.005
@@ -16,7 +17,10 @@ fluid:
   # fastest flow here, so density errors stay ~4 % while the CFL substep is 1.9x longer.
   stiffness: 15000.0
   exponent: 7.0
-  cfl: 0.4
+  # 0.2, half the other scenes' value: the tilting container's walls move fast, and at
+  # 0.4 a fifth of the liquid leaked at its corners and splashed onto the table (5 test
+  # episodes: poured 0.40 median, 0.20 on the table; at 0.2: 0.49 and 0.08).
+  cfl: 0.2
 wall_m: 0.02                    # container wall thickness (1 cm leaked 3.9 % of SPH liquid)
 frame_dt: 0.0333333             # 30 frames per second
 # Table 2. Sizes in paper units (X, Y width/depth; Z height); water = particle count.
@@ -32,9 +36,15 @@ arm:
   x_cm: [-29.11, -12.66]
   y_cm: [42.0, 60.0]
   z_cm: [-7.78, 7.78]
-  offset_m: [0.10, 0.0, 0.0]
-  tilt_deg: [0.0, 115.0]        # tilt about the world y axis, towards +x
-  tilt_speed_deg_s: [45.0, 110.0]
+  offset_m: [0.0, 0.0, 0.0]        # the paper's ranges as given: the stream lands in the target
+  # Tilt about the world y axis, towards +x. The first leg pours (upright -> pour_deg),
+  # then the container rocks back (rock_deg) and forth (pour_deg) without standing up again,
+  # so the liquid keeps leaving it: with the earlier 0-57 deg back legs, 45-110 deg/s and
+  # a 10 cm x offset only a median 10 % of the liquid reached the target in a 48-frame
+  # episode (docs/simulation.md gives the measured poured fraction now).
+  pour_deg: [100.0, 120.0]
+  rock_deg: [80.0, 95.0]
+  tilt_speed_deg_s: [100.0, 160.0]
 # Point-cloud read-out grid (paper: 40^3 over a 55 cm cube at the table's centre).
 grid:
   resolution: 40

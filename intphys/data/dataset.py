@@ -31,8 +31,8 @@ class MissingStageOutput(FileNotFoundError):
     """A stage's input is absent; the message says which command makes it."""
 
 
-# Scenario entries read only by perception/dynamics: changing them must not regenerate data.
-MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min")
+# Scenario entries read only by perception/dynamics/evaluation: changing them must not regenerate data.
+MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities")
 
 
 def generation_key(cfg: DictConfig) -> str:

@@ -31,7 +31,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"   # 2: FluidPour pours, then rocks (sim/actions.py)
 COMPLETE_ATTR = "complete"
 
 

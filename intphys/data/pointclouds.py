@@ -5,16 +5,25 @@ between frames for inferred clouds), S actuated-shape points (all shapes concate
 thinned once per episode so indices keep their correspondence), n_s history length,
 H rollout horizon, A action size, B samples per batch.
 
-A sample starts at frame t0 and holds:
+A sample predicts frames t0+1 .. t0+H from a start frame s (s = t0, or s = 0 with
+``burn_in``: W = t0 - s warm-up steps) and holds:
 
-    pos    (K_t0, 3)      the free points at t0 (inferred cloud, or simulator particles)
-    kind   (K_t0,)        material index of each point (scene materials, in order)
-    hist   (K_t0, n_s, 3) observed velocities (m/frame) — only with correspondence
+    pos    (K_s, 3)       the free points at s (inferred cloud, or simulator particles)
+    kind   (K_s,)         material index of each point (scene materials, in order)
+    hist   (K_s, n_s, 3)  observed velocities (m/frame) — only with correspondence
+    warmup                W: steps from s to t0 that the model rolls out without a loss
     targets               H pairs (pos (K, 3), kind (K,)) for frames t0+1 .. t0+H
-    shape_seq (n_s+H, S, 3) shape points at frames t0+1-n_s .. t0+H (frame 0 repeated
+    shape_seq (n_s+W+H, S, 3) shape points at frames s+1-n_s .. t0+H (frame 0 repeated
                           before the episode starts: shapes are at rest there)
     actions (H, A)        actions at frames t0 .. t0+H-1
     origin                "episode <name> frames <t0>-<t0+H>" (quoted in NaN reports)
+
+Why burn-in: an evaluation rollout starts at frame 0, where the matter is at rest and
+zero free-point history is the truth; inferred clouds have no correspondence, so a
+window starting mid-pour from zero history would teach the model to start a falling
+stream from rest. With ``burn_in`` the model reaches t0 on its own predictions from
+frame 0 (no gradient), exactly as at test time, and learns from there. Batches then
+hold windows with the same t0 (``SameStartBatches``) so their warm-up runs as one batch.
 
 Batches are *packed*: point tensors of the B samples are concatenated with a ``batch``
 vector (sample index per point), no padding. ``source="particles"`` serves the
@@ -26,6 +35,7 @@ raises ``CorruptEpisodeError`` naming the file and the frame.
 from __future__ import annotations
 
 import logging
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +43,7 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from intphys.data.dataset import DatasetIndex
 from intphys.data.episode import CorruptEpisodeError, read_episode
@@ -66,6 +76,32 @@ def _check_finite(arr: np.ndarray, path: Path, what: str) -> None:
     if not np.isfinite(arr).all():
         bad = np.unique(np.nonzero(~np.isfinite(arr.reshape(arr.shape[0], -1)))[0])
         raise CorruptEpisodeError(f"{path}: non-finite {what} at frame(s) {bad[:10].tolist()}")
+
+
+def particle_subset(class_id: np.ndarray, classes: Sequence[str], materials: Sequence[str],
+                    max_particles: int | None, seed: int, episode: str) -> np.ndarray:
+    """Indices (sorted) of the simulator particles the ground-truth-particle baseline uses.
+
+    class_id (P,) dataset class of each particle. Keeps the particles of the scene's free
+    materials, at most ``max_particles`` of them drawn at random with a generator seeded
+    by ``seed`` and the episode's name, so training and evaluation pick the same subset
+    of an episode whatever split or order they read it in.
+    """
+    kind_of_class = np.full(256, -1, dtype=np.int64)
+    kind_of_class[:len(classes)] = class_materials(classes, materials)
+    idx = np.nonzero(kind_of_class[np.asarray(class_id, dtype=np.int64)] >= 0)[0]
+    if max_particles is not None and len(idx) > max_particles:
+        rng = np.random.default_rng([int(seed), zlib.crc32(episode.encode())])
+        idx = np.sort(rng.choice(idx, size=int(max_particles), replace=False))
+    return idx
+
+
+def observed_history(frames: Sequence[np.ndarray], t0: int, n_history: int) -> np.ndarray:
+    """Observed velocities (K, n_s, 3) (metres/frame, oldest first) of corresponding points
+    at frame t0: v_k = x_k - x_{k-1} for k = t0+1-n_s .. t0. Frames before the episode
+    repeat frame 0 (the matter settled before frame 0, so it starts at rest)."""
+    past = np.stack([frames[t] for t in np.clip(np.arange(t0 - n_history, t0 + 1), 0, None)])
+    return np.diff(past, axis=0).transpose(1, 0, 2).copy()
 
 
 def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: Sequence[str],
@@ -107,10 +143,7 @@ def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: S
         pos = ep.positions.astype(np.float32)
         _check_finite(pos, episode_path, "particle positions")
         k = kind_of_class[ep.class_id.astype(np.int64)]
-        idx = np.nonzero(k >= 0)[0]
-        if max_particles is not None and len(idx) > max_particles:
-            rng = np.random.default_rng(seed)
-            idx = np.sort(rng.choice(idx, size=max_particles, replace=False))
+        idx = particle_subset(ep.class_id, classes, materials, max_particles, seed, Path(episode_path).stem)
         frames = [(pos[t, idx], k[idx].astype(np.int64)) for t in range(T)]
         correspondence = True
     return EpisodeClouds(name=Path(episode_path).stem, frames=frames, shapes=shape_seq,
@@ -118,15 +151,21 @@ def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: S
 
 
 class RolloutWindows(Dataset):
-    """Samples (episode, t0) for t0 = 0, stride, ... while t0 + H < T."""
+    """Samples (episode, t0) for t0 = 0, stride, ... while t0 + H < T; with ``burn_in``
+    every sample starts at frame 0 (module docstring)."""
 
-    def __init__(self, episodes: Sequence[EpisodeClouds], n_history: int, horizon: int, start_stride: int = 1):
+    def __init__(self, episodes: Sequence[EpisodeClouds], n_history: int, horizon: int, start_stride: int = 1,
+                 burn_in: bool = False):
         self.episodes = list(episodes)
         self.n_history, self.horizon = int(n_history), int(horizon)
+        self.burn_in = bool(burn_in)
         # A window whose start cloud is empty has nothing to predict.
         self.items = [(e, t0) for e, ep in enumerate(self.episodes)
                       for t0 in range(0, ep.n_frames - self.horizon, max(1, int(start_stride)))
-                      if len(ep.frames[t0][0])]
+                      if len(ep.frames[self.start_frame(t0)][0])]
+
+    def start_frame(self, t0: int) -> int:
+        return 0 if self.burn_in else t0
 
     def __len__(self) -> int:
         return len(self.items)
@@ -135,16 +174,17 @@ class RolloutWindows(Dataset):
         e, t0 = self.items[i]
         ep = self.episodes[e]
         H, n_s = self.horizon, self.n_history
-        pos, kind = ep.frames[t0]
-        frames = np.clip(np.arange(t0 + 1 - n_s, t0 + H + 1), 0, None)
+        start = self.start_frame(t0)
+        pos, kind = ep.frames[start]
+        frames = np.clip(np.arange(start + 1 - n_s, t0 + H + 1), 0, None)
         hist = None
         if ep.correspondence:
-            past = np.stack([ep.frames[t][0] for t in np.clip(np.arange(t0 - n_s, t0 + 1), 0, None)])
-            hist = torch.from_numpy(np.diff(past, axis=0).transpose(1, 0, 2).copy())   # (K, n_s, 3)
+            hist = torch.from_numpy(observed_history([f[0] for f in ep.frames], start, n_s))   # (K, n_s, 3)
         return {
             "pos": torch.from_numpy(pos),
             "kind": torch.from_numpy(kind),
             "hist": hist,
+            "warmup": t0 - start,
             "targets": [(torch.from_numpy(ep.frames[t0 + k][0]), torch.from_numpy(ep.frames[t0 + k][1]))
                         for k in range(1, H + 1)],
             "shape_seq": torch.from_numpy(ep.shapes[frames]),
@@ -173,7 +213,12 @@ def collate_rollouts(items: Sequence[dict]) -> dict:
         tk, _ = _pack([it["targets"][k][1] for it in items])
         targets.append({"pos": tp, "kind": tk, "batch": tb})
     corr = all(it["correspondence"] for it in items)
+    warmups = {it["warmup"] for it in items}
+    if len(warmups) != 1:
+        raise ValueError(f"a batch mixes warm-up lengths {sorted(warmups)}; batch burn-in windows with "
+                         f"SameStartBatches")
     return {
+        "warmup": warmups.pop(),
         "pos": pos, "kind": kind, "batch": batch,
         "hist": torch.cat([it["hist"] for it in items]) if corr else None,
         "shape_seq": shape_seq, "shape_batch": shape_batch,
@@ -181,6 +226,41 @@ def collate_rollouts(items: Sequence[dict]) -> dict:
         "actions": [it["actions"] for it in items],
         "origins": [it["origin"] for it in items],
     }
+
+
+class SameStartBatches(Sampler):
+    """Batches of window indices that share their t0 (so burn-in warm-ups run batched).
+
+    Each epoch shuffles the windows of every t0 (seeded, a new order per epoch), cuts them
+    into batches of ``batch_size`` and shuffles the batches; without ``shuffle`` the order
+    is fixed (validation).
+    """
+
+    def __init__(self, windows: RolloutWindows, batch_size: int, shuffle: bool, seed: int = 0):
+        self.groups: dict[int, list[int]] = {}
+        for i, (_, t0) in enumerate(windows.items):
+            self.groups.setdefault(t0, []).append(i)
+        self.batch_size, self.shuffle, self.seed, self.epoch = int(batch_size), bool(shuffle), int(seed), 0
+
+    def _batches(self) -> list[list[int]]:
+        rng = np.random.default_rng([self.seed, self.epoch])
+        out = []
+        for t0 in sorted(self.groups):
+            idx = list(self.groups[t0])
+            if self.shuffle:
+                rng.shuffle(idx)
+            out += [idx[k:k + self.batch_size] for k in range(0, len(idx), self.batch_size)]
+        if self.shuffle:
+            out = [out[k] for k in rng.permutation(len(out))]
+        return out
+
+    def __iter__(self):
+        batches = self._batches()
+        self.epoch += 1
+        return iter(batches)
+
+    def __len__(self) -> int:
+        return sum(-(-len(g) // self.batch_size) for g in self.groups.values())
 
 
 def velocity_scale(episodes: Sequence[EpisodeClouds], floor: float) -> float:
@@ -213,13 +293,17 @@ class PointCloudDataModule(L.LightningDataModule):
         val_horizon: H of validation samples (default ``horizon``). start_stride:
         spacing of start frames t0 (thins an epoch). shape_spacing: voxel thinning of
         shape points, metres. max_particles: cap on particles for ``source="particles"``.
+        burn_in: every window starts at frame 0 and warms up to its t0 without a loss
+        (module docstring); validation windows too, so the validation loss measures the
+        rollouts the evaluation makes.
     When the dataset has no validation episodes the training episodes validate (logged).
     """
 
     def __init__(self, index: DatasetIndex, points_dir: Path | None, classes: Sequence[str],
                  materials: Sequence[str], n_history: int, horizon: int, batch_size: int,
                  shape_spacing: float, source: str = "inferred", val_horizon: int | None = None,
-                 start_stride: int = 1, max_particles: int | None = None, num_workers: int = 0, seed: int = 0):
+                 start_stride: int = 1, max_particles: int | None = None, num_workers: int = 0, seed: int = 0,
+                 burn_in: bool = False):
         super().__init__()
         if source not in SOURCES:
             raise ValueError(f"source={source!r}; allowed: {' | '.join(SOURCES)}")
@@ -230,19 +314,20 @@ class PointCloudDataModule(L.LightningDataModule):
         self.batch_size, self.start_stride = int(batch_size), int(start_stride)
         self.shape_spacing, self.source = float(shape_spacing), source
         self.max_particles, self.num_workers, self.seed = max_particles, int(num_workers), int(seed)
+        self.burn_in = bool(burn_in)
         self._cache: dict[str, list[EpisodeClouds]] = {}
 
     def episodes(self, split: str) -> list[EpisodeClouds]:
         """The split's episodes, loaded once."""
         if split not in self._cache:
             out = []
-            for i, path in enumerate(self.index.episode_paths(split)):
+            for path in self.index.episode_paths(split):
                 pts = self.points_dir / f"{path.stem}.h5" if self.points_dir else None
                 if pts is not None and not pts.exists():
                     raise CorruptEpisodeError(f"inferred point clouds missing for episode {path.stem}: {pts}")
                 out.append(load_episode_clouds(path, pts, self.classes, self.materials, self.index.shapes,
                                                self.shape_spacing, self.source, self.max_particles,
-                                               self.seed + i))
+                                               self.seed))
             self._cache[split] = out
         return self._cache[split]
 
@@ -260,7 +345,7 @@ class PointCloudDataModule(L.LightningDataModule):
 
     def _windows(self, episodes, horizon: int) -> RolloutWindows:
         """The episodes' rollout windows; a clear error when there are none."""
-        ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride)
+        ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride, self.burn_in)
         if len(ds) == 0:
             frames = [e.n_frames for e in episodes]
             what = f"no {horizon}-step rollout windows with points at their start (frames: {frames}; " \
@@ -275,6 +360,9 @@ class PointCloudDataModule(L.LightningDataModule):
         return ds
 
     def _loader(self, ds: RolloutWindows, shuffle: bool) -> DataLoader:
+        if ds.burn_in:
+            return DataLoader(ds, batch_sampler=SameStartBatches(ds, self.batch_size, shuffle, self.seed),
+                              collate_fn=collate_rollouts, num_workers=self.num_workers)
         g = torch.Generator().manual_seed(self.seed)
         return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate_rollouts,
                           num_workers=self.num_workers, generator=g if shuffle else None)
@@ -283,7 +371,7 @@ class PointCloudDataModule(L.LightningDataModule):
         return self._loader(self._windows(self.episodes("train"), self.horizon), shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
-        ds = RolloutWindows(self.val_episodes(), self.n_history, self.val_horizon, self.start_stride)
+        ds = RolloutWindows(self.val_episodes(), self.n_history, self.val_horizon, self.start_stride, self.burn_in)
         if not len(ds):
             log.warning("no validation windows with points: validating on the training episodes")
             ds = self._windows(self.episodes("train"), self.val_horizon)

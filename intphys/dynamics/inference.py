@@ -114,5 +114,5 @@ def rollout(model: ParticleSimulator, init_points, init_class, shape_points: Seq
         model.bf16 = before
     out = torch.stack(preds).cpu()
     if info.n_clamped:
-        log.info("rollout: %d point-steps clamped into the scene bounds", info.n_clamped)
+        log.debug("rollout: %d point-steps clamped into the scene bounds", info.n_clamped)
     return (out, info) if return_info else out

@@ -9,7 +9,10 @@ Every term is a mean over steps and samples. ``chamfer_m`` compares the predicte
 target points of material m only (a term is skipped, and counted, when one side has no
 points of m: an inferred frame may miss a cube). ``spacing`` penalises predicted pairs
 closer than d_min within a sample (all materials together). ``position`` is the mean
-distance to corresponding targets; it exists only for data with correspondence (the
+squared distance to the corresponding targets in units of ``position_scale`` (the
+simulator's acceleration unit g dt^2): at the first step this is exactly the squared
+error of the normalised acceleration that learned simulators train on, later steps add
+the rollout's drift. It exists only for data with correspondence (the
 ground-truth-particle baseline). Terms whose weight is 0 are not computed.
 """
 
@@ -39,7 +42,7 @@ def _mean(xs: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
 
 def rollout_loss(preds: Sequence[torch.Tensor], kind: torch.Tensor, batch: torch.Tensor,
                  targets: Sequence[dict], n_samples: int, materials: Sequence[str], weights: LossWeights,
-                 d_min: float, correspondence: bool = False) -> dict[str, torch.Tensor]:
+                 d_min: float, correspondence: bool = False, position_scale: float = 1.0) -> dict[str, torch.Tensor]:
     """Loss terms of one rollout.
 
     preds: H tensors (N, 3); kind (N,) material index, batch (N,) sample index of the
@@ -70,7 +73,7 @@ def rollout_loss(preds: Sequence[torch.Tensor], kind: torch.Tensor, batch: torch
             if weights.spacing:
                 spacing.append(spacing_loss(pred[in_b], d_min))
         if weights.position and correspondence:
-            position.append((pred - tgt["pos"]).norm(dim=-1).mean())
+            position.append((pred - tgt["pos"]).square().sum(-1).mean() / position_scale ** 2)
     terms: dict[str, torch.Tensor] = {}
     total = like.new_zeros(())
     if weights.chamfer:

@@ -5,7 +5,12 @@ Glossary: B samples, H rollout steps, N packed free points (batch layout in
 
 Each step rolls the simulator out over the batch's H frames from all-zero free-point
 history (or observed history for the ground-truth-particle baseline) and applies
-``rollout_loss``. It logs the loss terms, the average neighbour count and the points
+``rollout_loss``. With observed history, training perturbs the start state with
+random-walk noise (``input_noise``, as learned simulators do): the velocities of the
+history get the running sum of n_s independent increments, the start positions their
+total, so the model learns to correct the kind of error its own rollouts make instead
+of meeting it first at test time (without it the ground-truth-particle baseline
+diverged; docs/dynamics.md). It logs the loss terms, the average neighbour count and the points
 clamped into the bounds, and a figure of predicted vs. target points once per
 validation epoch. A NaN/Inf loss raises ``NonFiniteError`` naming the episodes and
 frames of the batch; ``batch_origin`` carries the same text for the gradient guard.
@@ -26,14 +31,30 @@ from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.training import NonFiniteError
 
 
+def random_walk_noise(pos: torch.Tensor, hist: torch.Tensor, std: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Perturb a start state as if its last n_s + 1 positions carried a random walk.
+
+    pos (N, 3) metres, hist (N, n_s, 3) metres/frame, oldest first. Each history velocity
+    gets the running sum of independent N(0, std^2 / n_s) increments (the newest one has
+    standard deviation ``std``); the start position gets the sum of the velocity noise, so
+    positions and velocities stay consistent. Returns the noisy (pos, hist).
+    """
+    n_s = hist.shape[1]
+    vel_noise = torch.randn_like(hist).mul_(std / n_s ** 0.5).cumsum(dim=1)
+    return pos + vel_noise.sum(dim=1), hist + vel_noise
+
+
 class DynamicsModule(L.LightningModule):
     """Args: simulator; d_min (metres) for the spacing loss; loss: ``LossWeights`` fields;
     optimizer / scheduler: configs with ``_target_`` (``_partial_``: parameters and the
     optimizer are filled in here); observed_history: start free points from the batch's
-    observed velocities (needs correspondence); figure_steps: panels of the figure."""
+    observed velocities (needs correspondence); input_noise: standard deviation
+    (metres/frame) of the random-walk noise on the newest history velocity during
+    training (0: off; used only with observed history); figure_steps: panels of the figure."""
 
     def __init__(self, simulator: ParticleSimulator, d_min: float, loss: Mapping, optimizer: Mapping,
-                 scheduler: Mapping | None = None, observed_history: bool = False, figure_steps: int = 4):
+                 scheduler: Mapping | None = None, observed_history: bool = False, input_noise: float = 0.0,
+                 figure_steps: int = 4):
         super().__init__()
         self.simulator = simulator
         self.save_hyperparameters(ignore=["simulator"])
@@ -45,20 +66,32 @@ class DynamicsModule(L.LightningModule):
     # ---- rollout of a batch ------------------------------------------------------------
 
     def forward(self, batch: dict) -> tuple[list[torch.Tensor], StepInfo]:
-        """Roll the batch out over its targets' horizon: H tensors (N, 3) and the StepInfo."""
+        """Roll the batch out over its targets' horizon: H tensors (N, 3) and the StepInfo.
+
+        With a warm-up (``batch["warmup"]`` W > 0, burn-in windows) the first W steps run
+        without gradient and without a loss; the H predictions follow them.
+        """
         sim = self.simulator
-        hist = batch["hist"] if self.hparams.observed_history else None
-        state = sim.init_state(batch["pos"], batch["kind"], batch["batch"], hist)
+        pos, hist = batch["pos"], batch["hist"] if self.hparams.observed_history else None
+        if hist is not None and self.training and self.hparams.input_noise > 0:
+            pos, hist = random_walk_noise(pos, hist, float(self.hparams.input_noise))
+        state = sim.init_state(pos, batch["kind"], batch["batch"], hist)
         info = StepInfo()
-        preds = sim.rollout(state, batch["shape_seq"], batch["shape_batch"], batch["n_samples"],
-                            len(batch["targets"]), info)
+        seq, W = batch["shape_seq"], batch.get("warmup", 0)
+        if W:
+            # Burn-in: reach t0 on the model's own predictions, as an evaluation rollout does;
+            # no gradient through the warm-up (truncated back-propagation).
+            with torch.no_grad():
+                state = sim.advance(state, seq[:sim.n_history + W], batch["shape_batch"], batch["n_samples"], W)[0]
+        preds = sim.rollout(state, seq[W:], batch["shape_batch"], batch["n_samples"], len(batch["targets"]), info)
         return preds, info
 
     def _step(self, batch: dict, stage: str) -> tuple[torch.Tensor, list[torch.Tensor]]:
         self.batch_origin = "; ".join(batch["origins"])
         preds, info = self(batch)
         terms = rollout_loss(preds, batch["kind"], batch["batch"], batch["targets"], batch["n_samples"],
-                             self.simulator.materials, self.weights, self.d_min, batch["correspondence"])
+                             self.simulator.materials, self.weights, self.d_min, batch["correspondence"],
+                             position_scale=float(self.simulator.acc_scale))
         loss = terms["loss"]
         if not torch.isfinite(loss):
             raise NonFiniteError(f"non-finite {stage} loss {loss.item()} "

@@ -25,10 +25,18 @@ Edge features (F_e = 4 + 2 types): relative position (receiver - sender) / delta
 length / delta, and both type one-hots. No absolute position enters anywhere, so
 shifting the whole scene shifts the prediction (translation equivariance).
 
-Integration: x_{t+1} = x_t + vel_scale * decoder output; for rigid materials the
-displacements of each body are projected on a rigid motion (``rigid.py``); positions
-are clamped into the scene bounds and the clamped count is reported. Normalised inputs
-and outputs are clipped to ``+-feature_clip`` so that extreme inputs (huge shape
+Integration (semi-implicit Euler, as learned simulators do): the decoder outputs a
+normalised acceleration a, and x_{t+1} = x_t + v_t + acc_scale * a with v_t the point's
+most recent velocity (the last history entry). Inertia is built in, so the network
+only learns the *change* of motion (gravity, contact, pressure); with the earlier
+x_{t+1} = x_t + vel_scale * output it had to reproduce each point's velocity from its
+history every step, and the pour was never learned (docs/dynamics.md). ``acc_scale``
+is g dt^2, the velocity change gravity gives in one frame (a physical unit known
+without looking at the data); ``gravity`` optionally adds the known gravity to a. For
+rigid materials the displacements of each body are projected on a rigid motion
+(``rigid.py``); positions are clamped into the scene bounds (the velocity along a
+clamped axis becomes 0) and the clamped count is reported. Normalised inputs and
+outputs are clipped to ``+-feature_clip`` so that extreme inputs (huge shape
 velocities) give a finite, bounded result.
 """
 
@@ -100,29 +108,37 @@ class ParticleSimulator(nn.Module):
         network: config of the graph network (``_target_`` + kwargs); its input and
             output sizes are filled in here from the scene.
         vel_scale: metres per frame of one normalised velocity unit.
+        acc_scale: metres per frame^2 of one normalised acceleration unit (g dt^2).
         bounds: [[xmin, ymin, zmin], [xmax, ymax, zmax]] scene bounds, metres.
         rigid_link_radius: points of a rigid material closer than this (chains) form
             one body; default ``radius``.
         shape_spacing: voxel size used to thin shape surface points, metres.
         feature_clip: bound on normalised inputs and outputs.
+        gravity: a known acceleration (3,) in normalised units (``acc_scale`` = g dt^2, so
+            [0, 0, -1] is gravity) added to the network's output for every free point:
+            unsupported matter falls without having to learn it, and the network learns
+            the support (containers, pusher, neighbours) instead. None: no prior.
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
-    can rebuild the module; ``vel_scale``, ``radius`` and ``bounds`` are also buffers.
+    can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
+    also buffers.
     """
 
     def __init__(self, classes: Sequence[str], materials: Sequence[str], n_history: int, radius: float,
-                 max_neighbours: int, network: Mapping, vel_scale: float, bounds: Sequence[Sequence[float]],
+                 max_neighbours: int, network: Mapping, vel_scale: float, acc_scale: float,
+                 bounds: Sequence[Sequence[float]],
                  rigid_link_radius: float | None = None, shape_spacing: float | None = None,
-                 feature_clip: float = 100.0):
+                 feature_clip: float = 100.0, gravity: Sequence[float] | None = None):
         super().__init__()
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
         self.config = {
             "classes": list(classes), "materials": list(materials), "n_history": int(n_history),
             "radius": float(radius), "max_neighbours": int(max_neighbours), "network": {**network},
-            "vel_scale": float(vel_scale), "bounds": [list(map(float, b)) for b in bounds],
+            "vel_scale": float(vel_scale), "acc_scale": float(acc_scale), "bounds": [list(map(float, b)) for b in bounds],
             "rigid_link_radius": None if rigid_link_radius is None else float(rigid_link_radius),
             "shape_spacing": None if shape_spacing is None else float(shape_spacing),
             "feature_clip": float(feature_clip),
+            "gravity": None if gravity is None else [float(g) for g in gravity],
         }
         self.materials = list(materials)
         self.n_history = int(n_history)
@@ -138,6 +154,9 @@ class ParticleSimulator(nn.Module):
         net_cfg = {k: v for k, v in dict(network).items() if k != "_partial_"}
         self.network = instantiate(net_cfg, node_in=self.node_in, edge_in=self.edge_in, out=3)
         self.register_buffer("vel_scale", torch.tensor(float(vel_scale)))
+        self.register_buffer("acc_scale", torch.tensor(float(acc_scale)))
+        self.register_buffer("gravity", torch.tensor(gravity if gravity is not None else [0.0, 0.0, 0.0],
+                                                     dtype=torch.float32))
         self.register_buffer("radius", torch.tensor(float(radius)))
         self.register_buffer("bounds", torch.tensor(self.config["bounds"], dtype=torch.float32))
         self.register_buffer("kind_of_class", torch.tensor(class_materials(classes, self.materials)))
@@ -213,7 +232,9 @@ class ParticleSimulator(nn.Module):
         x_v = self.node_features(torch.cat([state.hist, shape_hist]), types)
         x_e = self.edge_features(pos_all, types, graph.recv, send)
         out = self.network(x_v, x_e, graph.recv, send, n_out=N)
-        disp = out.clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
+        acc = (out.clamp(-self.feature_clip, self.feature_clip) + self.gravity) * self.acc_scale
+        vel = state.hist[:, -1].clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
+        disp = vel + acc
         if self.rigid_type is not None:
             rigid = state.body >= 0
             if rigid.any():
@@ -225,7 +246,9 @@ class ParticleSimulator(nn.Module):
             info.n_edges.append(graph.n_edges)
             info.n_free.append(N)
             info.n_clamped += int((new_pos != moved).any(-1).sum())
-        new_vel = ((new_pos - state.pos) / self.vel_scale)[:, None]
+        # A point stopped by a bound keeps no velocity along that axis (an inelastic wall):
+        # its clamped jump is not a velocity to carry on with.
+        new_vel = (torch.where(new_pos != moved, 0.0, new_pos - state.pos) / self.vel_scale)[:, None]
         return replace(state, pos=new_pos, hist=torch.cat([state.hist[:, 1:], new_vel], dim=1))
 
     @staticmethod
@@ -246,6 +269,11 @@ class ParticleSimulator(nn.Module):
         shape_seq (n_s + horizon, S, 3): shape points at frames t0+1-n_s .. t0+horizon.
         Returns a list of ``horizon`` position tensors (N, 3) for frames t0+1 .. t0+horizon.
         """
+        return self.advance(state, shape_seq, shape_batch, n_samples, horizon, info)[1]
+
+    def advance(self, state: FreeState, shape_seq: torch.Tensor, shape_batch: torch.Tensor, n_samples: int,
+                horizon: int, info: StepInfo | None = None) -> tuple[FreeState, list[torch.Tensor]]:
+        """``rollout`` that also returns the state after the last step (to continue from)."""
         if shape_seq.shape[0] < self.n_history + horizon:
             raise ValueError(f"shape_seq has {shape_seq.shape[0]} frames; a rollout of {horizon} steps "
                              f"needs n_history + horizon = {self.n_history + horizon}")
@@ -253,4 +281,4 @@ class ParticleSimulator(nn.Module):
         for k in range(horizon):
             state = self.step(state, shape_seq[k:k + self.n_history + 1], shape_batch, n_samples, info)
             out.append(state.pos)
-        return out
+        return state, out

@@ -32,7 +32,8 @@ from intphys.data.keys import config_key
 from intphys.data.pointclouds import EpisodeClouds, PointCloudDataModule, velocity_scale
 from intphys.dynamics.inference import load_dynamics, rollout
 from intphys.dynamics.module import DynamicsModule
-from intphys.dynamics.physics import ParticleSimulator, StepInfo
+from intphys.dynamics.physics import ParticleSimulator, StepInfo, class_materials
+from intphys.dynamics.probe import RolloutProbe
 from intphys.eval.metrics import chamfer_distance
 from intphys.training import make_trainer, resume_checkpoint
 
@@ -40,6 +41,7 @@ log = logging.getLogger("intphys.dynamics")
 STAGE = "dynamics"
 # Velocity-scale floor as a fraction of delta per frame, for scenes where no shape moves.
 VEL_SCALE_FLOOR = 1e-3
+GRAVITY_M_S2 = 9.81
 
 
 def points_dir(cfg: DictConfig) -> Path:
@@ -85,7 +87,7 @@ def build_datamodule(cfg: DictConfig, index: DatasetIndex, clouds_dir: Path | No
         n_history=cfg.dynamics.n_history, horizon=d.horizon, val_horizon=d.val_horizon,
         batch_size=d.batch_size, shape_spacing=cfg.dynamics.graph.shape_spacing * radius_m(cfg),
         source=d.source, start_stride=d.start_stride, max_particles=d.max_particles,
-        num_workers=d.num_workers, seed=cfg.seed)
+        num_workers=d.num_workers, seed=cfg.seed, burn_in=d.burn_in)
 
 
 def normalisation_scale(index: DatasetIndex, dm: PointCloudDataModule, radius: float) -> float:
@@ -105,26 +107,68 @@ def normalisation_scale(index: DatasetIndex, dm: PointCloudDataModule, radius: f
     return velocity_scale(dm.episodes("train"), floor=VEL_SCALE_FLOOR * radius)
 
 
+def acceleration_scale(frame_dt: float) -> float:
+    """Metres/frame^2 per normalised acceleration unit: g dt^2, the velocity change that
+    gravity gives in one frame (physics.py's integration)."""
+    return GRAVITY_M_S2 * float(frame_dt) ** 2
+
+
 def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> ParticleSimulator:
     d, g = cfg.dynamics, cfg.dynamics.graph
     radius = radius_m(cfg)
     return ParticleSimulator(
         classes=index.classes, materials=index.materials, n_history=d.n_history, radius=radius,
         max_neighbours=g.max_neighbours, network=OmegaConf.to_container(d.network, resolve=True),
-        vel_scale=vel_scale, bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
+        vel_scale=vel_scale, acc_scale=acceleration_scale(cfg.scenario.frame_dt), bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
         rigid_link_radius=g.rigid_link_radius * radius, shape_spacing=g.shape_spacing * radius,
-        feature_clip=g.feature_clip)
+        feature_clip=g.feature_clip, gravity=[0.0, 0.0, -1.0] if d.gravity_prior else None)
 
 
-def build_module(cfg: DictConfig, simulator: ParticleSimulator) -> DynamicsModule:
+def median_spacing(episodes: Sequence[EpisodeClouds], max_frames: int = 64) -> float | None:
+    """Median distance from a free point to its nearest neighbour (metres) over up to
+    ``max_frames`` frames spread through ``episodes``; None without a frame of >= 2 points."""
+    frames = [f[0] for ep in episodes for f in ep.frames if len(f[0]) >= 2]
+    if not frames:
+        return None
+    step = max(1, len(frames) // max_frames)
+    nearest = []
+    for pts in frames[::step]:
+        d = torch.cdist(torch.from_numpy(pts), torch.from_numpy(pts))
+        d.fill_diagonal_(float("inf"))
+        nearest.append(d.min(1).values)
+    return float(torch.cat(nearest).median())
+
+
+def spacing_threshold(cfg: DictConfig, dm: PointCloudDataModule) -> float:
+    """d_min of the spacing loss, metres. With ``dynamics.loss.d_min_factor`` f: f x the
+    median nearest-neighbour distance of the training clouds, so the loss penalises
+    clumping *of the cloud it is applied to* (a constant 0.08 paper units = 16 mm at
+    FluidPour's scale pushed apart a correct 7.9 mm-spaced particle cloud); null: the
+    scenario's constant ``d_min`` (the paper's)."""
+    factor = cfg.dynamics.loss.get("d_min_factor")
+    if factor is None:
+        return d_min_m(cfg.scenario)
+    spacing = median_spacing(dm.episodes("train"))
+    return float(factor) * spacing if spacing else d_min_m(cfg.scenario)
+
+
+def build_module(cfg: DictConfig, simulator: ParticleSimulator, d_min: float) -> DynamicsModule:
     d = cfg.dynamics
     lw = d.loss
     loss = {"chamfer": float(lw.chamfer_weight), "spacing": float(lw.spacing_weight) if lw.spacing else 0.0,
             "emd": float(lw.emd_weight), "position": float(lw.position_weight)}
-    return DynamicsModule(simulator, d_min=d_min_m(cfg.scenario), loss=loss,
+    return DynamicsModule(simulator, d_min=d_min, loss=loss,
                           optimizer=OmegaConf.to_container(d.optimizer, resolve=True),
                           scheduler=OmegaConf.to_container(d.scheduler, resolve=True) if d.scheduler else None,
-                          observed_history=bool(d.data.observed_history))
+                          observed_history=bool(d.data.observed_history),
+                          input_noise=float(d.data.input_noise_m))
+
+
+def rollout_probe(index: DatasetIndex, dm: PointCloudDataModule, out_dir: Path) -> RolloutProbe:
+    """The validation-rollout probe (``probe.py``) over the episodes that validate."""
+    split = "val" if dm.episodes("val") else "train"
+    free = [c for c, k in enumerate(class_materials(index.classes, index.materials)) if k >= 0]
+    return RolloutProbe(dm.val_episodes(), index.episode_paths(split), free, out_dir / "curve.csv")
 
 
 def rollout_chamfer(predict: Callable, episodes: Sequence[EpisodeClouds], n_history: int,
@@ -203,8 +247,9 @@ def _run_dynamics(cfg: DictConfig) -> dict:
     dm = build_datamodule(cfg, index, clouds_dir)
     dm.setup("fit")
     vel_scale = normalisation_scale(index, dm, radius_m(cfg))
-    module = build_module(cfg, build_simulator(cfg, index, vel_scale))
-    extra = []
+    d_min = spacing_threshold(cfg, dm)
+    module = build_module(cfg, build_simulator(cfg, index, vel_scale), d_min)
+    extra = [rollout_probe(index, dm, out_dir)]
     if cfg.dynamics.max_time_s:
         from lightning.pytorch.callbacks import Timer
         extra.append(Timer(duration={"seconds": float(cfg.dynamics.max_time_s)}, interval="step"))
@@ -218,6 +263,8 @@ def _run_dynamics(cfg: DictConfig) -> dict:
     summary = {"key": key, "checkpoint": None, "train_time_s": train_time, "epochs": trainer.current_epoch,
                "avg_neighbours": metrics.get("val/avg_neighbours", metrics.get("train/avg_neighbours")),
                "val_loss": metrics.get("val/loss"), "vel_scale": vel_scale, "radius_m": radius_m(cfg),
+               "d_min_m": d_min,
+               "val_motion_ratio": metrics.get("val/motion_ratio"), "val_late_chamfer": metrics.get("val/late_chamfer"),
                "materials": index.materials, "source": source}
     log.info("dynamics: %.1f s, average neighbours %.1f, val loss %s", train_time,
              summary["avg_neighbours"] or 0.0, summary["val_loss"])

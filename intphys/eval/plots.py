@@ -1,4 +1,4 @@
-"""Figures of the evaluation: per-step error curves, error against run time, rollout GIFs.
+"""Figures of the evaluation: per-step curves, error against run time, rollout GIFs (3-D views).
 
 Every figure is written as a file in the run folder and returned as an RGB array
 (H, W, 3) uint8 so it can also go to TensorBoard.
@@ -15,8 +15,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from intphys.render.cameras import project  # noqa: E402
-
 
 def _to_array(fig) -> np.ndarray:
     fig.canvas.draw()
@@ -25,12 +23,17 @@ def _to_array(fig) -> np.ndarray:
     return img
 
 
-def error_curves(curves: dict[str, np.ndarray], ylabel: str, title: str, path: Path) -> np.ndarray:
-    """One line per label: mean error at each rollout step."""
+def error_curves(curves: dict[str, np.ndarray], ylabel: str, title: str, path: Path,
+                 references: dict[str, np.ndarray] | None = None) -> np.ndarray:
+    """One line per label: the value at each rollout step (NaN: a gap); ``references``
+    (e.g. the perception floor, the simulator's value) are drawn dashed."""
     fig, ax = plt.subplots(figsize=(6, 3.6), dpi=100)
     for label, y in curves.items():
         if len(y):
             ax.plot(np.arange(1, len(y) + 1), y, label=label)
+    for label, y in (references or {}).items():
+        if len(y):
+            ax.plot(np.arange(1, len(y) + 1), y, ls="--", lw=1.2, label=label)
     ax.set_xlabel("rollout step")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -63,28 +66,71 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
     return _to_array(fig)
 
 
-def splat(points: np.ndarray, K: np.ndarray, E: np.ndarray, size: int, colour, img: np.ndarray) -> None:
-    """Draw ``points (N, 3)`` into ``img (size, size, 3)`` as 2x2 dots seen by camera (K, E)."""
-    if len(points) == 0:
-        return
-    scale = size / (2 * K[0, 2])
-    uv, z = project(points, K, E)
-    px = np.floor(uv * scale).astype(int)
-    ok = (z > 0) & (px >= 0).all(1) & (px < size - 1).all(1)
-    for du in (0, 1):
-        for dv in (0, 1):
-            img[px[ok, 1] + dv, px[ok, 0] + du] = colour
+MATERIAL_COLOURS = {"fluid": "#1f77b4", "rigid": "#d62728", "granular": "#a0522d"}
+SHAPE_COLOUR = "0.6"
+MAX_DRAWN = 2000        # points drawn per cloud (a quarter of it per shape): more are thinned evenly (speed)
 
 
-def rollout_gif(pred: np.ndarray, truth: np.ndarray, K: np.ndarray, E: np.ndarray, path: Path,
-                size: int = 192, fps: int = 10) -> np.ndarray:
-    """GIF of predicted (left, orange) vs true (right, blue) points from one camera;
-    returns the frames (T, size, 2 * size, 3) uint8."""
-    T = min(len(pred), len(truth))
-    frames = np.full((T, size, 2 * size, 3), 255, np.uint8)
-    for t in range(T):
-        splat(pred[t], K, E, size, (230, 120, 30), frames[t, :, :size])
-        splat(truth[t], K, E, size, (40, 110, 230), frames[t, :, size:])
-        frames[t, :, size - 1:size + 1] = 120
+def _drawn(n: int, limit: int = MAX_DRAWN) -> np.ndarray:
+    """Indices of at most ``limit`` of ``n`` points, evenly spread, the same every frame."""
+    return np.arange(n) if n <= limit else np.linspace(0, n - 1, limit).astype(int)
+
+
+def _scene_axes(fig, pos: int, bounds: np.ndarray, elev: float, azim: float):
+    """A 3-D axes over ``bounds (2, 3)`` at one scale on every axis, viewed from (elev, azim)."""
+    ax = fig.add_subplot(1, 2, pos, projection="3d")
+    for axis, (lo, hi) in zip("xyz", bounds.T):
+        getattr(ax, f"set_{axis}lim")(lo, hi)
+    ax.set_box_aspect(bounds[1] - bounds[0])
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_xlabel("x (m)", fontsize=7, labelpad=-8)
+    ax.set_ylabel("y (m)", fontsize=7, labelpad=-8)
+    ax.set_zlabel("z (m)", fontsize=7, labelpad=-8)
+    ax.tick_params(labelsize=5, pad=-3)
+    return ax
+
+
+def _xyz(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return points[:, 0], points[:, 1], points[:, 2]
+
+
+def rollout_video(pred: np.ndarray, pred_colours: np.ndarray, truth: np.ndarray, truth_colours: np.ndarray,
+                  shapes: list[np.ndarray], bounds: np.ndarray, method: str, path: Path, fps: int = 10,
+                  dpi: int = 80, elev: float = 25.0, azim: float = -60.0) -> np.ndarray:
+    """GIF of a rollout: prediction (left, titled ``method``) and simulator (right) in
+    the same fixed 3-D view over the scene ``bounds (2, 3)``, the known shapes in grey.
+
+    pred (H, N, 3), truth (H, P, 3): the matter at steps 1..H; pred_colours (N,),
+    truth_colours (P,): a matplotlib colour per point; shapes: per shape its surface
+    points (H, M, 3) at the same frames. Returns the frames (H, height, width, 3) uint8."""
+    steps = min(len(pred), len(truth), *(len(s) for s in shapes))
+    if steps == 0:
+        raise ValueError("a rollout GIF needs at least one step of prediction, simulator and shapes")
+    pi, ti = _drawn(pred.shape[1]), _drawn(truth.shape[1])
+    shape_idx = [_drawn(s.shape[1], MAX_DRAWN // 4) for s in shapes]
+    fig = plt.figure(figsize=(8, 4), dpi=dpi)
+    panels = []
+    for pos, (pts, idx, colours, label) in enumerate(((pred, pi, pred_colours, f"{method} (predicted)"),
+                                                      (truth, ti, truth_colours, "simulator")), start=1):
+        ax = _scene_axes(fig, pos, np.asarray(bounds, float), elev, azim)
+        ax.set_title(label, fontsize=9)
+        drawn = ax.scatter(*_xyz(pts[0, idx]), s=8, c=np.asarray(colours)[idx], depthshade=False, linewidths=0)
+        known = [ax.scatter(*_xyz(s[0, i]), s=2, c=SHAPE_COLOUR, depthshade=False, linewidths=0)
+                 for s, i in zip(shapes, shape_idx)]
+        panels.append((pts, idx, drawn, known))
+    title = fig.suptitle("", fontsize=10)
+    fig.subplots_adjust(left=0, right=1, bottom=0.02, top=0.88, wspace=0.02)
+    frames = []
+    for k in range(steps):
+        # Move the artists rather than redraw the axes (speed); 3-D scatters have no public setter.
+        for pts, idx, drawn, known in panels:
+            drawn._offsets3d = _xyz(pts[k, idx])
+            for artist, s, i in zip(known, shapes, shape_idx):
+                artist._offsets3d = _xyz(s[k, i])
+        title.set_text(f"step {k + 1} / {steps}")
+        fig.canvas.draw()
+        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    frames = np.stack(frames)
     iio.imwrite(path, frames, duration=1000 / fps, loop=0)
     return frames

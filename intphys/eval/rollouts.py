@@ -23,7 +23,8 @@ Predictor = Callable[..., torch.Tensor]   # rollout(model, init_points, init_cla
 
 
 def fps_indices(points: np.ndarray, n: int) -> np.ndarray:
-    """Indices of ``n`` farthest-point samples of ``points (K, 3)`` (all when K <= n)."""
+    """Indices of ``n`` farthest-point samples of ``points (K, 3)`` (all when K <= n);
+    deterministic: sampling starts at point 0."""
     if len(points) <= n:
         return np.arange(len(points))
     if n <= 0:
@@ -31,7 +32,9 @@ def fps_indices(points: np.ndarray, n: int) -> np.ndarray:
     if n == 1:
         return np.zeros(1, dtype=np.int64)
     h = int(min(5, np.floor(np.log2(len(points)))))  # fpsample needs 2**h <= K
-    return np.asarray(fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), n, h=h), dtype=np.int64)
+    # A fixed first sample: fpsample picks a random one otherwise (scores would vary run to run).
+    return np.asarray(fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), n, h=h, start_idx=0),
+                      dtype=np.int64)
 
 
 @dataclass
@@ -46,6 +49,7 @@ class RolloutResult:
     clamped: int
     pred: np.ndarray = field(repr=False)     # (H, N, 3)
     pred_class: np.ndarray = field(repr=False)
+    max_speed_m_s: float = float("nan")      # fastest predicted point (nan without a frame time)
 
     @property
     def mean_chamfer(self) -> float:
@@ -64,13 +68,17 @@ def free_classes(classes: list[str], materials: list[str]) -> dict[int, str]:
             if c in MATERIAL_OF_CLASS and MATERIAL_OF_CLASS[c] in materials}
 
 
+def material_ids(free: dict[int, str]) -> dict[str, list[int]]:
+    """Material -> its class ids, materials in sorted order (``free`` from ``free_classes``)."""
+    return {m: [c for c, x in free.items() if x == m] for m in sorted(set(free.values()))}
+
+
 def score_step(pred: np.ndarray, pred_class: np.ndarray, truth: np.ndarray, truth_class: np.ndarray,
                free: dict[int, str], emd_points: int) -> dict[str, tuple[float, float]]:
     """Chamfer and EMD per material for one frame: material -> (chamfer, emd).
     ``emd_points=0`` skips the EMD (nan)."""
     out = {}
-    for material in sorted(set(free.values())):
-        ids = [c for c, m in free.items() if m == material]
+    for material, ids in material_ids(free).items():
         p = pred[np.isin(pred_class, ids)]
         q = truth[np.isin(truth_class, ids)]
         if len(p) == 0 or len(q) == 0:
@@ -85,9 +93,11 @@ def score_step(pred: np.ndarray, pred_class: np.ndarray, truth: np.ndarray, trut
 
 def run_rollout(predict: Predictor, model, init_points: np.ndarray, init_class: np.ndarray,
                 shape_points: dict[str, np.ndarray], truth: np.ndarray, truth_class: np.ndarray,
-                horizon: int, free: dict[int, str], emd_points: int, bounds: np.ndarray) -> RolloutResult:
+                horizon: int, free: dict[int, str], emd_points: int, bounds: np.ndarray,
+                dt: float | None = None) -> RolloutResult:
     """Roll ``predict`` out for ``horizon`` steps from frame 0 and score the steps for
-    which the truth has a frame (``truth (T, P, 3)``; steps past T - 1 are unscored)."""
+    which the truth has a frame (``truth (T, P, 3)``; steps past T - 1 are unscored).
+    With the frame time ``dt`` (s) the result holds the fastest predicted point's speed."""
     t0 = time.perf_counter()
     out = predict(model, init_points, init_class, shape_points, horizon)
     pred, clamped = (out[0], out[1].n_clamped) if isinstance(out, tuple) else (out, 0)
@@ -105,8 +115,12 @@ def run_rollout(predict: Predictor, model, init_points: np.ndarray, init_class: 
         for m, (c, e) in score_step(pred[k], init_class, truth[k + 1], truth_class, free, emd_points).items():
             ch[m].append(c)
             em[m].append(e)
+    speed = float("nan")
+    if dt and finite and len(pred) and pred.shape[1]:
+        path = np.concatenate([np.asarray(init_points, dtype=np.float64)[None], pred.astype(np.float64)])
+        speed = float(np.linalg.norm(np.diff(path, axis=0), axis=-1).max() / dt)
     return RolloutResult({m: np.array(v) for m, v in ch.items()}, {m: np.array(v) for m, v in em.items()},
-                         elapsed, horizon, finite, int(clamped), pred, init_class)
+                         elapsed, horizon, finite, int(clamped), pred, init_class, speed)
 
 
 def hold_last(shape_points: dict[str, np.ndarray], frames: int) -> dict[str, np.ndarray]:

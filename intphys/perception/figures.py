@@ -20,6 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from intphys.compose import compose_config  # noqa: E402
+from intphys.config import fps_ratio  # noqa: E402
 from intphys.data.dataset import DatasetIndex, MissingStageOutput  # noqa: E402
 from intphys.data.episode import read_episode  # noqa: E402
 from intphys.data.points_io import read_point_clouds  # noqa: E402
@@ -63,7 +64,7 @@ def draw(cfg, out: Path, frame: int, split: str) -> Path:
         ax.set_title(title)
         ax.legend(loc="upper left", fontsize=7, markerscale=3)
     fig.suptitle(f"{cfg.scenario.name}, scale={cfg.scale.name}: grid {grid.resolution}^3 over "
-                 f"{grid.extent * 100:.0f} cm, FPS {cfg.scenario.fps_ratio:.0%}")
+                 f"{grid.extent * 100:.0f} cm, FPS {fps_ratio(cfg.scenario, cfg.scale):.0%}")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)

@@ -26,7 +26,7 @@ from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from intphys.config import grid_extent_m, grid_resolution
+from intphys.config import fps_ratio, grid_extent_m, grid_resolution
 from intphys.data.dataset import DatasetIndex, MissingStageOutput, SPLIT_NAMES, generation_key, write_json_atomic
 from intphys.data.episode import read_episode
 from intphys.data.keys import config_key
@@ -67,7 +67,7 @@ def read_grid(cfg: DictConfig) -> Grid:
 def points_key(cfg: DictConfig) -> str:
     g = read_grid(cfg)
     return config_key(perception_key(cfg), cfg.perception.readout, [g.centre, g.extent, g.resolution],
-                      cfg.scenario.fps_ratio, list(cfg.scenario.classes))
+                      fps_ratio(cfg.scenario, cfg.scale), list(cfg.scenario.classes))
 
 
 def points_dir(cfg: DictConfig) -> Path:
@@ -186,7 +186,7 @@ def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:
     r = cfg.perception.readout
     classes = index.classes
     return PointExtractor(grid=read_grid(cfg), classes=tuple(range(1, len(classes))), n_classes=len(classes),
-                          fps_ratio=float(cfg.scenario.fps_ratio), threshold=float(r.threshold),
+                          fps_ratio=fps_ratio(cfg.scenario, cfg.scale), threshold=float(r.threshold),
                           carve=bool(r.carve), dilate_px=int(r.dilate_px), block=int(r.block),
                           frames_per_encode=int(r.frames_per_encode),
                           occluder_threshold=float(r.occluder_threshold), min_views=int(r.min_views))

@@ -33,20 +33,24 @@ def _velocity(q: np.ndarray, dt: float) -> np.ndarray:
 
 
 def pour_actions(rng: np.random.Generator, arm, T: int, dt: float, speed_factor: float = 1.0):
-    """FluidPour: fixed random position in the arm range, random back-and-forth tilts.
+    """FluidPour: fixed random position in the arm range, a pour and random back-and-forth tilts.
+
+    The first leg tilts the upright container past the pouring angle (``arm.pour_deg``);
+    later legs rock it back (``arm.rock_deg``) and forth without standing it up again, so
+    once the liquid starts to leave it keeps pouring: an episode contains the pour, not
+    only its start (docs/simulation.md).
 
     Joints (x, y, z, tilt) relative to the container's build pose; the stored action is
     the absolute (x, y, z, tilt) of the source container centre (metres, radians).
     """
     pos = np.array([rng.uniform(*arm.x_cm), rng.uniform(*arm.z_cm), rng.uniform(*arm.y_cm)]) * 0.01
     pos = pos + np.asarray(arm.offset_m)
-    lo, hi = np.deg2rad(arm.tilt_deg)
-    # Alternate forward (past the pouring angle) and back; start upright.
+    pour, rock = np.deg2rad(arm.pour_deg), np.deg2rad(arm.rock_deg)
     angles, legs, a = [0.0], [], 0.0
     total = 0.0
     forward = True
     while total < T * dt:
-        target = rng.uniform(lo + 0.55 * (hi - lo), hi) if forward else rng.uniform(lo, lo + 0.5 * (hi - lo))
+        target = rng.uniform(*pour) if forward else rng.uniform(*rock)
         speed = np.deg2rad(rng.uniform(*arm.tilt_speed_deg_s)) * speed_factor
         dur = max(abs(target - a) / speed, 2 * dt)
         angles.append(target)

@@ -18,7 +18,7 @@ def small_simulator(materials=("fluid",), classes=None, n_history=3, radius=0.1,
     classes = classes or ["background", *({"fluid": "fluid", "rigid": "cube", "granular": "granular"}[m]
                                           for m in materials), "container"]
     return ParticleSimulator(classes=classes, materials=list(materials), n_history=n_history, radius=radius,
-                             max_neighbours=16, network={**NETWORK, **network}, vel_scale=0.01, bounds=bounds)
+                             max_neighbours=16, network={**NETWORK, **network}, vel_scale=0.01, acc_scale=0.01, bounds=bounds)
 
 
 @pytest.fixture

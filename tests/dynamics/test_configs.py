@@ -26,9 +26,9 @@ def test_paper_scale_carries_the_supplement_numbers(make_cfg):
 def test_ablations_change_the_loss_and_the_radius(make_cfg):
     base = make_cfg([])
     sim = small_simulator()
-    assert stage.build_module(base, sim).weights.spacing == 10.0
-    assert stage.build_module(make_cfg(["ablation=no_spacing"]), sim).weights.spacing == 0.0
-    assert stage.build_module(make_cfg(["ablation=emd"]), sim).weights.emd == 1.0
+    assert stage.build_module(base, sim, 0.01).weights.spacing == 10.0
+    assert stage.build_module(make_cfg(["ablation=no_spacing"]), sim, 0.01).weights.spacing == 0.0
+    assert stage.build_module(make_cfg(["ablation=emd"]), sim, 0.01).weights.emd == 1.0
     # The ablations scale whatever delta the scale uses (tiny doubles the paper's).
     own = stage.radius_m(base)
     assert own == pytest.approx(base.dynamics.graph.scale_delta_factor * delta_m(base.scenario))
@@ -43,7 +43,7 @@ def test_gt_particle_baseline_switches_the_data(make_cfg):
     from intphys.baselines import gt_particles
 
     assert gt_particles.is_active(cfg) and gt_particles.settings(cfg)["observed_history"]
-    w = stage.build_module(cfg, small_simulator()).weights
+    w = stage.build_module(cfg, small_simulator(), 0.01).weights
     assert w.position == 1.0 and w.spacing == 0.0
 
 

@@ -112,3 +112,68 @@ def test_episodes_shorter_than_the_horizon_say_so(toy_dataset):
     dm.horizon = 5
     with pytest.raises(CorruptEpisodeError, match="too short for dynamics.data.horizon=5"):
         dm.train_dataloader()
+
+
+def test_burn_in_windows_start_at_frame_0_and_batch_by_start(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.data.burn_in=true"], T=12)
+    _, dm = datamodule(cfg, points)
+    ds = dm.train_dataloader().dataset
+    n_s, H = cfg.dynamics.n_history, cfg.dynamics.data.horizon
+    e, t0 = ds.items[5]
+    item = ds[5]
+    ep = ds.episodes[e]
+    np.testing.assert_array_equal(item["pos"].numpy(), ep.frames[0][0])     # the frame-0 cloud
+    assert item["warmup"] == t0 and item["shape_seq"].shape[0] == n_s + t0 + H
+    np.testing.assert_array_equal(item["targets"][0][0].numpy(), ep.frames[t0 + 1][0])
+    seen = 0
+    for batch in dm.train_dataloader():
+        starts = {int(o.split("frames ")[1].split("-")[0]) for o in batch["origins"]}
+        assert starts == {batch["warmup"]}                                  # one t0 per batch
+        seen += batch["n_samples"]
+    assert seen == len(ds)                                                  # every window once
+
+
+def test_same_start_batches_reshuffle_each_epoch(toy_dataset):
+    from intphys.data.pointclouds import SameStartBatches
+
+    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.data.burn_in=true"], T=12)
+    _, dm = datamodule(cfg, points)
+    sampler = SameStartBatches(dm.train_dataloader().dataset, 2, shuffle=True, seed=0)
+    first, second = list(sampler), list(sampler)
+    assert sorted(map(sorted, first)) != sorted(map(sorted, second)) or first != second   # a new order
+    assert len(first) == len(second) == len(sampler)
+    assert sorted(i for b in first for i in b) == list(range(len(dm.train_dataloader().dataset)))
+
+
+def test_particle_subset_is_the_same_in_any_split_order():
+    from intphys.data.pointclouds import particle_subset
+
+    cls = np.array([0, 1, 1, 2, 1, 1, 1, 3, 1])
+    a = particle_subset(cls, ["background", "fluid", "container", "x"], ["fluid"], 3, 0, "env1_0000")
+    b = particle_subset(cls, ["background", "fluid", "container", "x"], ["fluid"], 3, 0, "env1_0000")
+    c = particle_subset(cls, ["background", "fluid", "container", "x"], ["fluid"], None, 0, "env1_0000")
+    np.testing.assert_array_equal(a, b)
+    assert len(a) == 3 and set(a) <= {1, 2, 4, 5, 6, 8} and (np.diff(a) > 0).all()
+    np.testing.assert_array_equal(c, [1, 2, 4, 5, 6, 8])
+
+
+def test_observed_history_is_zero_at_frame_0_and_the_true_velocity_later():
+    from intphys.data.pointclouds import observed_history
+
+    frames = [np.full((2, 3), float(t * t)) for t in range(6)]             # x_t = t^2
+    assert (observed_history(frames, 0, 3) == 0).all()                     # at rest before frame 0
+    h = observed_history(frames, 4, 3)
+    np.testing.assert_allclose(h[0, :, 0], [4 - 1, 9 - 4, 16 - 9])
+
+
+def test_d_min_follows_the_spacing_of_the_training_clouds(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_pour"], T=8)
+    _, dm = datamodule(cfg, points)
+    spacing = stage.median_spacing(dm.episodes("train"))
+    assert spacing and spacing > 0
+    assert stage.spacing_threshold(cfg, dm) == pytest.approx(cfg.dynamics.loss.d_min_factor * spacing)
+    from omegaconf import open_dict
+    with open_dict(cfg):
+        cfg.dynamics.loss.d_min_factor = None
+    from intphys.config import d_min_m
+    assert stage.spacing_threshold(cfg, dm) == pytest.approx(d_min_m(cfg.scenario))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -116,7 +117,10 @@ def test_extreme_inputs_give_finite_results_or_clear_errors():
     assert torch.isfinite(rollout(sim, same, cls, [shapes], horizon=3)).all()
     # Far outside the training range: finite, clamped into the bounds and reported.
     far, info = rollout(sim, pts + 1000.0, cls, [shapes + 1000.0], horizon=3, return_info=True)
-    assert torch.isfinite(far).all() and (far <= sim.bounds[1]).all() and info.n_clamped == 30
+    assert torch.isfinite(far).all() and (far <= sim.bounds[1]).all() and info.n_clamped >= 10
+    # A clamped point carries no velocity out of its jump: the next step moves it by one
+    # acceleration at most, not back across the scene.
+    assert (far[1] - far[0]).abs().max() <= sim.feature_clip * sim.acc_scale + 1e-6
     # Huge shape velocities: inputs are clipped, the result stays finite and bounded.
     wild = shapes.clone()
     wild[1::2] += 1e6
@@ -153,3 +157,34 @@ def test_rollout_on_cuda_matches_cpu():
     ref = rollout(sim, pts, cls, [shapes], horizon=3)
     out = rollout(sim.cuda(), pts, cls, [shapes], horizon=3)
     torch.testing.assert_close(out, ref, rtol=0, atol=1e-4)
+
+
+def test_inertia_is_built_in_and_the_network_adds_an_acceleration():
+    """x_{t+1} = x_t + v_t + acc_scale * a: with the network's output zeroed a point keeps
+    its velocity; with a constant output it accelerates by acc_scale * a each step."""
+    sim = small_simulator().eval()
+    decoder_out = sim.network.decoder[-1]
+    pts, cls, shapes = scene(n=10)
+    still = shapes[:1].expand_as(shapes).clone()      # shapes at rest: no momentum passed in
+    v = torch.tensor([0.003, 0.0, -0.002])
+    hist = v.expand(len(pts), sim.n_history, 3).clone()
+    with torch.no_grad():
+        decoder_out.weight.zero_()
+        decoder_out.bias.zero_()
+        pred = rollout(sim, pts, cls, [still], horizon=3, init_history=hist)
+        np.testing.assert_allclose((pred[2] - pts).numpy(), (3 * v).expand(len(pts), 3).numpy(), atol=1e-6)
+        decoder_out.bias.copy_(torch.tensor([0.0, 0.0, -1.0]))
+        pred = rollout(sim, pts, cls, [still], horizon=2)   # from rest: falls 1, then 1 + 2 acc units
+        drop = float(sim.acc_scale)
+        np.testing.assert_allclose((pts[:, 2] - pred[1][:, 2]).numpy(), 3 * drop, rtol=1e-5)
+
+
+def test_random_walk_noise_keeps_positions_and_velocities_consistent():
+    from intphys.dynamics.module import random_walk_noise
+
+    torch.manual_seed(0)
+    pos, hist = torch.zeros(20000, 3), torch.zeros(20000, 4, 3)
+    p, h = random_walk_noise(pos, hist, std=0.01)
+    assert float(h[:, -1].std()) == pytest.approx(0.01, rel=0.05)           # newest velocity: std
+    assert float(h[:, 0].std()) == pytest.approx(0.01 / 2, rel=0.05)         # first increment: std / sqrt(n_s)
+    torch.testing.assert_close(p, h.sum(1))                                  # positions follow the velocities

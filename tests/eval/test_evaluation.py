@@ -1,5 +1,5 @@
 """Evaluation pieces on hand-made cases: per-material scoring, rollouts, aggregation,
-report and figures."""
+report, figures, the copy-last verdict and the run summary."""
 
 import json
 
@@ -7,11 +7,19 @@ import numpy as np
 import pytest
 import torch
 
+from handmade import make_episode
+from omegaconf import OmegaConf, open_dict
+
 from intphys.baselines import copy_last
-from intphys.eval import plots
+from intphys.cli import pipeline_summary
+from intphys.data.dataset import DatasetIndex
+from intphys.data.episode import read_episode
+from intphys.eval.motion import above_floor, perception_floor, summarise_floor
+from intphys.eval.quantities import resolve
 from intphys.eval.report import write_csv, write_report
 from intphys.eval.rollouts import fps_indices, free_classes, hold_last, run_rollout, score_step
-from intphys.eval.stage import aggregate
+from intphys.eval.stage import (aggregate, make_figures, score_episode, start_cloud, summarise_method,
+                                summary_numbers, versus_copy_last, video_input)
 
 
 def test_free_classes_only_the_scene_materials():
@@ -71,34 +79,147 @@ def test_hold_last_extends_shapes():
     assert out.shape == (5, 2, 3) and (out[4] == pts["pusher"][1]).all()
 
 
+def pushed_grains(T: int = 7):
+    """A hand-made GranularPush episode: 12 grains moving +0.01 m/frame along x, the push
+    direction; a pusher (4 surface points) moving with them."""
+    grains = np.random.default_rng(2).random((12, 3)).astype(np.float32) * 0.05
+    truth = np.stack([grains + [0.01 * t, 0, 0] for t in range(T)]).astype(np.float32)
+    pose = np.zeros((T, 7), np.float32)
+    pose[:, 0], pose[:, 3] = -0.02 + 0.01 * np.arange(T), 1.0
+    ep = make_episode(truth, np.ones(12), ["background", "granular", "pusher"], {"pusher": pose},
+                      actions=np.tile([0.0, 0.0, 0.1, 0.0], (T, 1)))
+    ep.shapes["pusher"]["points"] = pose[:, None, :3] + np.array([[0, y, z] for y in (-0.02, 0.02) for z in (0, 0.02)])
+    return ep
+
+
 def test_report_csv_and_figures(tmp_path):
-    m = {"scenario": "granular_push", "scale": "tiny", "materials": ["granular"],
-         "methods": {"learned": {"test": {"episodes": 1, "chamfer_mean": 0.01, "emd_mean": 0.02,
-                                          "chamfer": {"granular": 0.01}, "emd": {"granular": 0.02},
-                                          "chamfer_per_step": [0.01, 0.012], "emd_per_step": [0.02, 0.03],
-                                          "time_per_step_s": 0.004, "time_per_rollout_s": 0.008}},
-                     "copy_last": {"test": {"episodes": 1, "chamfer_mean": 0.02, "emd_mean": 0.03,
-                                            "chamfer": {"granular": 0.02}, "emd": {"granular": 0.03},
-                                            "chamfer_per_step": [0.02, 0.02], "emd_per_step": [0.03, 0.03],
-                                            "time_per_step_s": 1e-5, "time_per_rollout_s": 2e-5}}},
-         "perception_chamfer": {"test": {"granular": 0.005}},
+    ep = pushed_grains()
+    T, cls, free = ep.n_frames, ep.class_id, {1: "granular"}
+    bounds = np.array([[-0.1, -0.1, 0.0], [0.2, 0.1, 0.1]])
+    quantities = resolve(["push_displacement"])
+    exact = lambda m, p, c, s, h: torch.from_numpy(ep.positions[1:h + 1].copy())  # noqa: E731
+    still = lambda m, p, c, s, h: copy_last.rollout(None, p, c, s, h)  # noqa: E731
+    scores = {name: [score_episode(run_rollout(fn, None, ep.positions[0], cls, {}, ep.positions, cls, T - 1, free,
+                                               8, bounds), ep, ep.positions[0], free, quantities)]
+              for name, fn in (("learned", exact), ("copy_last", still))}
+    clouds = [(f[::2] + np.float32(0.002), cls[::2]) for f in ep.positions]   # half the grains, 2 mm off
+    floor = summarise_floor([perception_floor(clouds, ep.positions, cls, free, T - 1)])
+    methods = {m: {"test": summarise_method(sc, quantities)} for m, sc in scores.items()}
+    for by in methods.values():
+        by["test"]["above_floor"] = above_floor(by["test"]["late_chamfer"], floor["late_chamfer"])
+    verdict = versus_copy_last(methods["learned"]["test"]["chamfer_mean"], methods["copy_last"]["test"]["chamfer_mean"],
+                               0.01)
+    m = {"scenario": "granular_push", "scale": "tiny", "materials": ["granular"], "methods": methods,
+         "perception_chamfer": {"test": {"granular": 0.005}}, "perception_floor": {"test": floor},
+         "quantities": list(quantities), "tie_tolerance": 0.01, "versus_copy_last": {"test": verdict},
+         "beats_copy_last": {"test": verdict == "beats copy-last"}, "rollouts_dir": "rollouts",
          "timings": {"perception_train_s": 10.0, "points_per_frame_s": 0.1, "dynamics_train_s": 5.0,
                      "dynamics_per_step_s": 0.004, "dynamics_per_rollout_s": 0.008, "engine_per_frame_s": 0.3,
                      "engine": "genesis", "speedup_vs_engine": 75.0},
          "stability": [{"case": "long_horizon", "episodes": 1, "finite": True, "bounded": True, "chamfer": 0.02,
-                        "note": "x"}],
-         "beats_copy_last": {"test": True}}
-    curve = plots.error_curves({"learned": np.array([0.01, 0.012])}, "chamfer", "t", tmp_path / "c.png")
-    rt = plots.error_vs_runtime([{"label": "learned", "time_s": 0.004, "error": 0.01}], "t", tmp_path / "r.png", 0.3)
-    K = np.array([[50, 0, 32], [0, 50, 32], [0, 0, 1]], float)
-    E = np.eye(4)
-    E[2, 3] = 2.0
-    gif = plots.rollout_gif(np.zeros((3, 5, 3)), np.zeros((3, 5, 3)), K, E, tmp_path / "g.gif", size=64)
-    assert curve.ndim == 3 and rt.ndim == 3 and gif.shape == (3, 64, 128, 3)
-    assert (gif[0, :, :64] != 255).any() and (gif[0, :, 64:] != 255).any()  # points drawn on both sides
-    figs = {"c": (tmp_path / "c.png", curve)}
+                        "note": "x"}]}
+    json.dumps(m, allow_nan=False)  # JSON-serialisable, and no NaN anywhere
+    learned = methods["learned"]["test"]
+    assert verdict == "beats copy-last" and learned["chamfer_mean"] == pytest.approx(0.0, abs=1e-7)
+    assert learned["motion_ratio"]["granular"] == pytest.approx(1.0, abs=1e-5)
+    assert methods["copy_last"]["test"]["motion_ratio"]["granular"] == 0.0
+    push = methods["copy_last"]["test"]["quantities"]["push_displacement"]
+    assert push["sim_last"] == pytest.approx(0.06, abs=1e-6) and push["pred_last"] == 0.0   # 6 steps of 1 cm
+    assert push["last_abs_error"] == pytest.approx(0.06, abs=1e-6)
+    assert floor["late_chamfer"]["granular"] > 0 and learned["above_floor"]["granular"]["ratio"] == pytest.approx(0.0,
+                                                                                                          abs=1e-4)
+    cfg = OmegaConf.create({"scenario": {"name": "granular_push"}, "scale": {"name": "tiny"}, "eval": {"videos": True}})
+    video = {"test": video_input(scores["learned"][0].rollout, ep, free, ["pusher"], "hand_made")}
+    figs = make_figures(cfg, m, video, bounds, tmp_path)
+    assert set(figs) == {"chamfer_per_step", "emd_per_step", "chamfer_matched_per_step", "push_displacement_per_step",
+                         "error_vs_runtime", "rollout_test"}
+    assert all(path.exists() for path, _ in figs.values())
+    gif = figs["rollout_test"][1]
+    assert gif.ndim == 4 and len(gif) == T - 1 and (gif[0] != gif[-1]).any()   # the matter moves between frames
     report = write_report(tmp_path / "report.md", m, figs).read_text()
-    assert "| learned | test | 1 | 0.0100 |" in report and "75.0x" in report and "![c](c.png)" in report
+    assert "| learned | test | 1 | 0.0000 |" in report and "75.0x" in report and "![rollout_test](rollout_test_hand_made.gif)" in report
+    assert "test: beats copy-last" in report and "| copy_last | test | granular | 0.000 |" in report
+    assert "| learned | test | granular | 1.000 | 0.0000 | 0.0000 | 0.0000 | 0.00 |" in report
+    assert "| copy_last | test | push_displacement | m | 0.0000 | 0.0600 | 0.0600 | 1 | 0 |" in report
+    assert f"| test | granular | {floor['chamfer_matched']['granular']:.4f} |" in report
     rows = (write_csv(tmp_path / "m.csv", m)).read_text().splitlines()
     assert rows[0].startswith("scenario,method") and any("perception,test,granular,chamfer" in r for r in rows)
-    json.dumps(m)  # the metrics stay JSON-serialisable
+    values = {tuple(r.split(",")[1:5]): r.split(",")[5] for r in rows[1:]}
+    assert float(values["learned", "test", "granular", "motion_ratio"]) == pytest.approx(1.0, abs=1e-5)
+    assert float(values["copy_last", "test", "all", "push_displacement_last_abs_error"]) == pytest.approx(0.06)
+    assert float(values["perception_floor", "test", "granular", "late_chamfer"]) == floor["late_chamfer"]["granular"]
+
+
+@pytest.mark.parametrize("ours,verdict", [(0.0098, "beats copy-last"), (0.00995, "ties copy-last"),
+                                          (0.0100, "ties copy-last"), (0.01005, "ties copy-last"),
+                                          (0.0102, "does not beat copy-last")])
+def test_a_tie_with_copy_last_is_not_a_win(ours, verdict):
+    assert versus_copy_last(ours, 0.0100, 0.01) == verdict
+
+
+def test_the_cli_summary_says_tie_and_shows_the_motion_numbers():
+    ev = {"chamfer": {"test": 0.0100, "extrapolate": 0.0090}, "copy_last_chamfer": {"test": 0.0100, "extrapolate": 0.0100},
+          "versus_copy_last": {"test": "ties copy-last", "extrapolate": "beats copy-last"},
+          "late_chamfer": {"test": 0.0120, "extrapolate": 0.0110}, "copy_last_late_chamfer": {"test": 0.0150},
+          "floor_late_chamfer": {"test": 0.0080}, "motion_ratio": {"test": {"fluid": 0.62}, "extrapolate": {}},
+          "quantity_last_error": {"test": {"poured_fraction": 0.031}}, "timings": {}, "stage_time_s": 1.0}
+    cfg = OmegaConf.create({"scenario": {"name": "fluid_pour"}, "scale": {"name": "tiny"}})
+    text = pipeline_summary(cfg, {"evaluate": ev})
+    test_row = next(line for line in text.splitlines() if line.startswith("  test") and "copy-last" in line)
+    assert test_row.endswith("ties copy-last") and "beats" not in test_row
+    assert "beats copy-last" in next(line for line in text.splitlines() if line.startswith("  extrapolate"))
+    assert "  test                  0.0120     0.0150            0.0080" in text
+    assert "fluid 0.62" in text and "poured_fraction 0.0310" in text
+
+
+def test_summary_numbers_carry_the_verdict_and_the_motion_numbers():
+    split = {"episodes": 1, "chamfer_mean": 0.01, "emd_mean": 0.02, "late_chamfer_mean": 0.012,
+             "motion_ratio": {"fluid": 0.5}, "quantities": {"poured_fraction": {"last_abs_error": 0.03}}}
+    m = {"methods": {"learned": {"test": split}, "copy_last": {"test": {**split, "late_chamfer_mean": 0.02}}},
+         "versus_copy_last": {"test": "ties copy-last"}, "beats_copy_last": {"test": False},
+         "perception_floor": {"test": {"late_chamfer": {"fluid": 0.008}}}, "perception_chamfer": {},
+         "timings": {}, "stability": []}
+    s = summary_numbers(m)
+    assert s["versus_copy_last"] == {"test": "ties copy-last"} and s["beats_copy_last"] == {"test": False}
+    assert (s["late_chamfer"], s["copy_last_late_chamfer"], s["floor_late_chamfer"]) == \
+        ({"test": 0.012}, {"test": 0.02}, {"test": 0.008})
+    assert s["motion_ratio"] == {"test": {"fluid": 0.5}} and s["quantity_last_error"] == {"test": {"poured_fraction": 0.03}}
+
+
+def test_particle_baseline_starts_from_the_training_subset(monkeypatch):
+    import intphys.data.pointclouds as pc
+
+    calls = []
+
+    def subset(class_id, classes, materials, max_particles, seed, episode):
+        calls.append((class_id.tolist(), list(classes), list(materials), max_particles, seed, episode))
+        return np.array([0, 2])
+
+    # A stand-in records the call: the selection itself is the data module's (tests/data).
+    monkeypatch.setattr(pc, "particle_subset", subset, raising=False)
+    ep = pushed_grains(3)
+    cfg = OmegaConf.create({"seed": 7, "dynamics": {"data": {"source": "particles", "max_particles": 2}},
+                            "scenario": {"materials": ["granular"]}})
+    p, c = start_cloud(cfg, None, ep, {1: "granular"}, "env1_0003")
+    np.testing.assert_array_equal(p, ep.positions[0][[0, 2]])
+    assert c.tolist() == [1, 1]
+    assert calls == [([1] * 12, ["background", "granular", "pusher"], ["granular"], 2, 7, "env1_0003")]
+
+
+def test_particle_baseline_subset_matches_training(pour):
+    """The evaluation's start cloud is the first frame the dynamics data module serves
+    for source=particles (needs ``intphys.data.pointclouds.particle_subset``)."""
+    import intphys.data.pointclouds as pc
+
+    if not hasattr(pc, "particle_subset"):
+        pytest.skip("intphys.data.pointclouds.particle_subset not there yet")
+    cfg = pour
+    with open_dict(cfg):
+        cfg.dynamics.data.source, cfg.dynamics.data.max_particles = "particles", 20
+    index = DatasetIndex.from_config(cfg)
+    path = index.episode_paths("test")[0]
+    served = pc.load_episode_clouds(path, None, index.classes, index.materials, index.shapes, 0.01, "particles",
+                                    20, int(cfg.seed))
+    p, _ = start_cloud(cfg, None, read_episode(path, images=False), free_classes(index.classes, index.materials),
+                       path.stem)
+    assert len(p) == 20 and (p == served.frames[0][0]).all()

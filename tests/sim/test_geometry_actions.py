@@ -36,8 +36,10 @@ def test_pour_stays_in_the_arm_range_and_is_reproducible():
     hi = np.array([arm.x_cm[1], arm.z_cm[1], arm.y_cm[1]]) * 0.01 + arm.offset_m
     assert (pos >= lo - 1e-9).all() and (pos <= hi + 1e-9).all()
     tilt = np.rad2deg(q[:, 3])
-    assert tilt.min() >= arm.tilt_deg[0] - 1e-6 and tilt.max() <= arm.tilt_deg[1] + 1e-6
-    assert tilt.max() > 60  # it does pour
+    assert tilt.min() >= 0.0 - 1e-6 and tilt.max() <= arm.pour_deg[1] + 1e-6
+    assert tilt[0] == 0.0 and tilt.max() >= arm.pour_deg[0] - 1e-6  # starts upright, pours
+    after = tilt[int(np.argmax(tilt >= arm.pour_deg[0] - 1e-6)):]
+    assert after.min() >= arm.rock_deg[0] - 1e-6  # once poured, it never stands up again
     speed = np.abs(np.rad2deg(qdot[:, 3]))
     assert speed.max() <= 1.6 * arm.tilt_speed_deg_s[1]  # eased legs peak at pi/2 x mean speed
 
