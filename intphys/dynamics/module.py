@@ -9,10 +9,9 @@ history (or observed history for the ground-truth-particle baseline) and applies
 random-walk noise (``input_noise``, as learned simulators do): the velocities of the
 history get the running sum of n_s independent increments, the start positions their
 total, so the model learns to correct the kind of error its own rollouts make instead
-of meeting it first at test time (without it the ground-truth-particle baseline
-diverged; docs/dynamics.md). It logs the loss terms, the average neighbour count and the points
-clamped into the bounds, and a figure of predicted vs. target points once per
-validation epoch. A NaN/Inf loss raises ``NonFiniteError`` naming the episodes and
+of meeting it first at test time (docs/dynamics.md). It logs the loss terms, the
+average neighbour count and the points clamped into the bounds, and a figure of
+predicted vs. target points once per validation epoch. A NaN/Inf loss raises ``NonFiniteError`` naming the episodes and
 frames of the batch; ``batch_origin`` carries the same text for the gradient guard.
 The simulator's config is written into every checkpoint (``load_dynamics`` rebuilds it).
 """

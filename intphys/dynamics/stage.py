@@ -7,9 +7,14 @@ test split against the copy-last baseline. Outputs live under
 ``<dataset>/dynamics/<key>/`` (key: the dynamics config, the scene's delta/d_min, the
 point-cloud source, the seed); a finished key is reused, not retrained.
 
+Outputs also hold ``curve.csv``: after each validation epoch, whole-episode rollouts of
+the validation episodes scored against the simulator (``probe.py``).
+
 Summary: checkpoint, key, train_time_s, epochs, avg_neighbours, val_loss, vel_scale,
-test_chamfer / copy_last_chamfer (mean Chamfer over the rollout steps of the test
-episodes, against the clouds the model trains on), beats_copy_last, clamped.
+radius_m, d_min_m (the spacing loss's threshold, from the clouds' spacing),
+val_motion_ratio / val_late_chamfer (the last probe), test_chamfer / copy_last_chamfer
+(mean Chamfer over the rollout steps of the test episodes, against the clouds the model
+trains on), beats_copy_last, clamped.
 ``baseline=copy_last`` trains nothing and returns a summary without a checkpoint.
 """
 
@@ -119,7 +124,8 @@ def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> P
     return ParticleSimulator(
         classes=index.classes, materials=index.materials, n_history=d.n_history, radius=radius,
         max_neighbours=g.max_neighbours, network=OmegaConf.to_container(d.network, resolve=True),
-        vel_scale=vel_scale, acc_scale=acceleration_scale(cfg.scenario.frame_dt), bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
+        vel_scale=vel_scale, acc_scale=acceleration_scale(cfg.scenario.frame_dt),
+        bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
         rigid_link_radius=g.rigid_link_radius * radius, shape_spacing=g.shape_spacing * radius,
         feature_clip=g.feature_clip, gravity=[0.0, 0.0, -1.0] if d.gravity_prior else None)
 

@@ -45,3 +45,19 @@ def test_training_curves_plot_every_run(tmp_path):
     out = tmp_path / "c.png"
     curves_main([f"oracle={tmp_path / 'a'}", f"inferred={tmp_path / 'b'}", "--out", str(out)])
     assert out.stat().st_size > 1000
+
+
+def test_rollout_strip_picks_first_and_last_frames(tmp_path):
+    import imageio.v3 as iio
+    import numpy as np
+
+    from experiments.rollout_strip import main as strip_main, strip
+
+    frames = np.stack([np.full((10, 20, 3), 10 * t, np.uint8) for t in range(7)])
+    out = strip(frames, 3, 0.5)
+    assert out.shape == (15, 10, 3)
+    assert out[0, 0, 0] == 0 and out[5, 0, 0] == 30 and out[-1, 0, 0] == 60
+    gif, png = tmp_path / "r.gif", tmp_path / "r.png"
+    iio.imwrite(gif, frames, duration=100, loop=0)
+    strip_main([str(gif), str(png), "--frames", "2", "--scale", "1.0"])
+    assert iio.imread(png).shape[:2] == (20, 20)
