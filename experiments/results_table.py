@@ -40,6 +40,21 @@ def rows(metrics: dict) -> list[dict]:
     return out
 
 
+SPLIT_ORDER = ("test", "extrapolate")
+
+
+def ordered(all_rows: list[dict]) -> list[dict]:
+    """Scenes in the order given; the learned model, the baselines, copy-last; test, extrapolate."""
+    scenes = list(dict.fromkeys(r["scenario"] for r in all_rows))
+
+    def key(r):
+        split = SPLIT_ORDER.index(r["split"]) if r["split"] in SPLIT_ORDER else len(SPLIT_ORDER)
+        rank = 0 if r["method"].startswith("learned") else 2 if r["method"].startswith("copy_last") else 1
+        return scenes.index(r["scenario"]), rank, r["method"], split
+
+    return sorted(all_rows, key=key)
+
+
 def table(all_rows: list[dict]) -> str:
     """Markdown table of ``rows`` (several runs, one or more scenes)."""
     lines = ["| scene | method | split | Chamfer | late Chamfer | motion ratio | last-frame error |",
@@ -66,7 +81,7 @@ def main(argv=None) -> None:
             if key not in seen:          # copy-last from the same start is the same in every run
                 seen.add(key)
                 all_rows.append(r)
-    print(table(all_rows))
+    print(table(ordered(all_rows)))
 
 
 if __name__ == "__main__":
