@@ -30,19 +30,14 @@ import torch
 
 from intphys.data.episode import read_episode
 from intphys.data.pointclouds import EpisodeClouds
-from intphys.eval.metrics import chamfer_distance
-from intphys.eval.rollouts import fps_indices
+from intphys.eval.motion import late_start, matched_chamfer
 
 
 def late_matched_chamfer(pred: np.ndarray, truth: np.ndarray) -> float:
     """Mean density-matched Chamfer over the last third of ``pred (H, N, 3)`` against
-    ``truth (H, P, 3)`` (truth thinned to N points per step)."""
+    ``truth (H, P, 3)`` (truth thinned to N points per step), as the evaluation scores it."""
     H = len(pred)
-    values = []
-    for k in range((2 * H) // 3, H):
-        thinned = truth[k][fps_indices(truth[k], len(pred[k]))]
-        values.append(float(chamfer_distance(torch.from_numpy(pred[k]), torch.from_numpy(thinned))))
-    return float(np.mean(values))
+    return float(np.mean([matched_chamfer(pred[k], truth[k]) for k in range(late_start(H), H)]))
 
 
 class RolloutProbe(L.Callback):
