@@ -72,6 +72,19 @@ def validate(cfg: DictConfig) -> None:
     validate_generate(cfg.generate)
     validate_eval(cfg.eval)
     validate_dynamics(cfg.dynamics)
+    validate_dynamics_steps(cfg.dynamics, cfg.scale)
+
+
+def validate_dynamics_steps(d: DictConfig, scale: DictConfig) -> None:
+    """The rollout windows fit in an episode of ``scale.frames`` frames taken every
+    ``dynamics.frame_stride``-th frame."""
+    steps = -(-int(scale.frames) // int(d.frame_stride)) - 1
+    for key in ("horizon", "val_horizon"):
+        value = _get(d.data, key)
+        if value is not None:
+            _require(value <= steps, _path(d.data, key), value,
+                     f"an integer <= {steps} (model steps in {scale.frames} frames at "
+                     f"dynamics.frame_stride={d.frame_stride})")
 
 
 def _optional_positive_int(cfg: DictConfig, key: str) -> None:
@@ -112,6 +125,7 @@ def _non_negative_float(cfg: DictConfig, key: str) -> None:
 def validate_dynamics(d: DictConfig) -> None:
     """The dynamics keys the training recipe reads (docs/dynamics.md)."""
     _positive_int(d, "n_history")
+    _positive_int(d, "frame_stride")
     _bool(d, "gravity_prior")
     _positive_int(d.network, "hidden")
     _positive_int(d.network, "steps")

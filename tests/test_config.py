@@ -51,6 +51,8 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.data.input_noise_m", -0.001, "dynamics.data.input_noise_m=-0.001"),
     ("dynamics.loss.d_min_factor", 0.0, "dynamics.loss.d_min_factor=0.0"),
     ("scale.fps_ratio_factor", 0.0, "scale.fps_ratio_factor=0.0"),
+    ("dynamics.frame_stride", 0, "dynamics.frame_stride=0"),
+    ("dynamics.data.horizon", 1000, "dynamics.data.horizon=1000"),
 ])
 def test_bad_value_names_key_and_allowed(key, value, expect):
     cfg = compose_cfg()

@@ -18,7 +18,9 @@ dynamics:
     # 1 mm/frame: a tenth of the median particle speed (1 cm/frame) at 30 frames/s.
     input_noise_m: 0.001
     horizon: 2
+    burn_in: false              # observed history already gives the true start state
   loss:
     chamfer_weight: 0.0
     spacing: false
+    emd_weight: 0.0             # with correspondence the position loss is the whole signal
     position_weight: 1.0

@@ -5,6 +5,7 @@
 name: dpi
 n_history: 3                  # n_s: velocities per node (shape points carry theirs)
 gravity_prior: false          # add the known gravity to the predicted acceleration (physics.py)
+frame_stride: 1               # s: episode frames one model step spans (frames 0, s, 2s, ... are used)
 
 network:
   _target_: intphys.dynamics.network.EncodePropagateDecode

@@ -53,12 +53,24 @@ dynamics:
     # this scale (paper: 20-30). The cap sets the cost: on 648 particles a training step
     # took 1.30 s with 32 and 0.84 s with 16 (one thread).
     max_neighbours: 20
+  # One model step spans 4 frames (0.13 s): per frame the liquid moves less than the
+  # inferred clouds' own error, so a Chamfer loss preferred copy-last over the true
+  # future for 8-12 frames; with 4 frames a step and 8-step rollouts from frame 0 the
+  # loss sees the pour, and a training step costs a quarter (docs/dynamics.md, "Time step").
+  frame_stride: 4
   data:
-    horizon: 3
-    val_horizon: 8
-    start_stride: 2             # every other start frame: neighbouring windows overlap anyway
+    horizon: 8                  # model steps (32 frames) of each training rollout ...
+    val_horizon: 11             # ... and of validation: the whole 48-frame episode
+    start_stride: 1
+    burn_in: true               # windows start at frame 0 (at rest), warm up to t0
+  loss:
+    # Exact EMD (each predicted point matched to its own target) beside Chamfer: Chamfer
+    # alone let the static spurious points in the target container "explain" the poured
+    # liquid; on the validation split EMD took the motion ratio from ~0 to 0.6-0.9.
+    emd_weight: 1.0
   optimizer:
-    lr: 1.0e-3                  # minutes of training: 10x the paper's rate
+    lr: 3.0e-4                  # 1e-3 swung the motion ratio between -0.7 and 0.3 from epoch to epoch
+  scheduler: null               # epochs last seconds here: a plateau rule in epochs would stop the learning within a minute
   # The wall-clock budget decides (Lightning Timer; the best checkpoint is kept); the
   # epoch cap only bounds a fast machine. 240 s: the ground-truth-particle model reached
   # its validation motion ratio of ~1 within it (docs/dynamics.md, the training curve).

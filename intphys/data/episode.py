@@ -144,13 +144,21 @@ def open_episode(path: str | Path) -> h5py.File:
     return f
 
 
-def read_episode(path: str | Path, frames: slice | None = None, images: bool = True) -> Episode:
+def read_episode(path: str | Path, frames: slice | None = None, images: bool = True,
+                 frame_stride: int = 1) -> Episode:
     """Read a whole episode (or the frames in ``frames``) into memory.
 
     ``images=False`` skips images, masks and depth (empty arrays), for stages that
-    need only particles and shapes.
+    need only particles and shapes. ``frame_stride`` s > 1 keeps every s-th frame
+    (0, s, 2s, ...): the episode of a dynamics model whose step spans s frames; its
+    ``attrs["dt"]`` becomes s x dt, ``attrs["frame_stride"]`` records s and
+    ``attrs["file_n_frames"]`` the file's frame count.
     """
-    sl = frames if frames is not None else slice(None)
+    if int(frame_stride) < 1 or int(frame_stride) != frame_stride:
+        raise ValueError(f"frame_stride={frame_stride!r}; allowed: an integer >= 1")
+    if frames is not None and frame_stride != 1:
+        raise ValueError("read_episode: give frames or frame_stride, not both")
+    sl = frames if frames is not None else slice(None, None, int(frame_stride))
     with open_episode(path) as f:
         try:
             if images:
@@ -168,10 +176,21 @@ def read_episode(path: str | Path, frames: slice | None = None, images: bool = T
                 class_id=f["particles/class_id"][()],
                 shapes=shapes,
                 actions=f["actions"][sl],
-                attrs=_decode_attrs(f.attrs),
+                attrs=_strided_attrs(_decode_attrs(f.attrs), int(frame_stride)),
             )
         except (OSError, KeyError) as e:
             raise CorruptEpisodeError(f"episode file {path} is corrupt: {e}") from e
+
+
+def _strided_attrs(attrs: dict, stride: int) -> dict:
+    if stride == 1:
+        return attrs
+    out = dict(attrs, frame_stride=stride)
+    if "dt" in out:
+        out["dt"] = float(out["dt"]) * stride
+    if "n_frames" in out:   # the file's count stays readable: inferred clouds have one per file frame
+        out["file_n_frames"], out["n_frames"] = int(out["n_frames"]), -(-int(out["n_frames"]) // stride)
+    return out
 
 
 def read_attrs(path: str | Path) -> dict:

@@ -106,11 +106,13 @@ def observed_history(frames: Sequence[np.ndarray], t0: int, n_history: int) -> n
 
 def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: Sequence[str],
                         materials: Sequence[str], shape_names: Sequence[str], shape_spacing: float,
-                        source: str = "inferred", max_particles: int | None = None, seed: int = 0) -> EpisodeClouds:
-    """Read the free points and the thinned shape points of one episode."""
+                        source: str = "inferred", max_particles: int | None = None, seed: int = 0,
+                        frame_stride: int = 1) -> EpisodeClouds:
+    """Read the free points and the thinned shape points of one episode; with
+    ``frame_stride`` s every s-th frame (frames 0, s, 2s, ...: one model step each)."""
     if source not in SOURCES:
         raise ValueError(f"source={source!r}; allowed: {' | '.join(SOURCES)}")
-    ep = read_episode(episode_path, images=False)
+    ep = read_episode(episode_path, images=False, frame_stride=frame_stride)
     # Lookup over every uint8 class id; ids beyond the class list are not free matter.
     kind_of_class = np.full(256, -1, dtype=np.int64)
     kind_of_class[:len(classes)] = class_materials(classes, materials)
@@ -123,8 +125,10 @@ def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: S
     shape_seq = np.concatenate(shapes, axis=1) if shapes else np.zeros((T, 0, 3), np.float32)
     if source == "inferred":
         clouds, _ = read_point_clouds(points_path)
-        if len(clouds) != T:
-            raise CorruptEpisodeError(f"{points_path}: {len(clouds)} frames, episode {episode_path} has {T}")
+        n_frames = int(ep.attrs.get("file_n_frames", T))
+        if len(clouds) != n_frames:
+            raise CorruptEpisodeError(f"{points_path}: {len(clouds)} frames, episode {episode_path} has {n_frames}")
+        clouds = clouds[::frame_stride]
         frames = []
         for t, (p, c) in enumerate(clouds):
             if not np.isfinite(p).all():
@@ -295,7 +299,8 @@ class PointCloudDataModule(L.LightningDataModule):
         shape points, metres. max_particles: cap on particles for ``source="particles"``.
         burn_in: every window starts at frame 0 and warms up to its t0 without a loss
         (module docstring); validation windows too, so the validation loss measures the
-        rollouts the evaluation makes.
+        rollouts the evaluation makes. frame_stride: s, the frames one model step spans
+        (episodes keep frames 0, s, 2s, ...; horizons count model steps).
     When the dataset has no validation episodes the training episodes validate (logged).
     """
 
@@ -303,7 +308,7 @@ class PointCloudDataModule(L.LightningDataModule):
                  materials: Sequence[str], n_history: int, horizon: int, batch_size: int,
                  shape_spacing: float, source: str = "inferred", val_horizon: int | None = None,
                  start_stride: int = 1, max_particles: int | None = None, num_workers: int = 0, seed: int = 0,
-                 burn_in: bool = False):
+                 burn_in: bool = False, frame_stride: int = 1):
         super().__init__()
         if source not in SOURCES:
             raise ValueError(f"source={source!r}; allowed: {' | '.join(SOURCES)}")
@@ -314,7 +319,7 @@ class PointCloudDataModule(L.LightningDataModule):
         self.batch_size, self.start_stride = int(batch_size), int(start_stride)
         self.shape_spacing, self.source = float(shape_spacing), source
         self.max_particles, self.num_workers, self.seed = max_particles, int(num_workers), int(seed)
-        self.burn_in = bool(burn_in)
+        self.burn_in, self.frame_stride = bool(burn_in), int(frame_stride)
         self._cache: dict[str, list[EpisodeClouds]] = {}
 
     def episodes(self, split: str) -> list[EpisodeClouds]:
@@ -327,7 +332,7 @@ class PointCloudDataModule(L.LightningDataModule):
                     raise CorruptEpisodeError(f"inferred point clouds missing for episode {path.stem}: {pts}")
                 out.append(load_episode_clouds(path, pts, self.classes, self.materials, self.index.shapes,
                                                self.shape_spacing, self.source, self.max_particles,
-                                               self.seed))
+                                               self.seed, self.frame_stride))
             self._cache[split] = out
         return self._cache[split]
 

@@ -118,6 +118,9 @@ class ParticleSimulator(nn.Module):
             [0, 0, -1] is gravity) added to the network's output for every free point:
             unsupported matter falls without having to learn it, and the network learns
             the support (containers, pusher, neighbours) instead. None: no prior.
+        frame_stride: the episode frames one step spans (1: every frame); the caller
+            feeds shapes at frames 0, s, 2s, ... and reads predictions at those frames.
+            ``vel_scale`` and ``acc_scale`` are per step.
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
     can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
     also buffers.
@@ -127,7 +130,7 @@ class ParticleSimulator(nn.Module):
                  max_neighbours: int, network: Mapping, vel_scale: float, acc_scale: float,
                  bounds: Sequence[Sequence[float]],
                  rigid_link_radius: float | None = None, shape_spacing: float | None = None,
-                 feature_clip: float = 100.0, gravity: Sequence[float] | None = None):
+                 feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1):
         super().__init__()
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
@@ -139,7 +142,11 @@ class ParticleSimulator(nn.Module):
             "shape_spacing": None if shape_spacing is None else float(shape_spacing),
             "feature_clip": float(feature_clip),
             "gravity": None if gravity is None else [float(g) for g in gravity],
+            "frame_stride": int(frame_stride),
         }
+        if int(frame_stride) < 1:
+            raise ValueError(f"frame_stride={frame_stride}; allowed: an integer >= 1")
+        self.frame_stride = int(frame_stride)
         self.materials = list(materials)
         self.n_history = int(n_history)
         self.max_neighbours = int(max_neighbours)

@@ -11,7 +11,7 @@ against the simulator's particles of the free materials:
   thinned (FPS) to the prediction's size.
 
 Both are logged (``val/motion_ratio``, ``val/late_chamfer``, with ``val/train_time_s``)
-and appended to ``curve.csv`` in the stage folder, one row per epoch: the curve of
+and appended to ``curve.csv`` in the stage folder with the epoch's ``val/loss``, one row per epoch: the curve of
 docs/dynamics.md that sets the default training budget. The particles are read only
 here, for this report; the model never trains on them unless its source is particles.
 
@@ -43,15 +43,16 @@ def late_matched_chamfer(pred: np.ndarray, truth: np.ndarray) -> float:
 class RolloutProbe(L.Callback):
     """Args: episodes: the validation ``EpisodeClouds`` (their frame 0 starts the rollout);
     episode_paths: their HDF5 files (the simulator's particles); free_classes: class ids
-    of the free materials; out_csv: where the curve goes (None: only logged)."""
+    of the free materials; out_csv: where the curve goes (None: only logged);
+    frame_stride: the frames one model step spans (the episodes' own stride)."""
 
     def __init__(self, episodes: list[EpisodeClouds], episode_paths: list[Path], free_classes: list[int],
-                 out_csv: Path | None = None):
+                 out_csv: Path | None = None, frame_stride: int = 1):
         self.starts, self.shapes, self.truths = [], [], []
         for ep, path in zip(episodes, episode_paths):
             if len(ep.frames[0][0]) == 0 or ep.n_frames < 4:
                 continue
-            sim = read_episode(path, images=False)
+            sim = read_episode(path, images=False, frame_stride=frame_stride)
             keep = np.isin(sim.class_id, free_classes)
             self.starts.append(ep.frames[0])
             self.shapes.append(torch.from_numpy(ep.shapes))
@@ -99,6 +100,9 @@ class RolloutProbe(L.Callback):
             with open(self.out_csv, "a", newline="") as fh:
                 w = csv.writer(fh)
                 if new:
-                    w.writerow(["epoch", "step", "train_time_s", "motion_ratio", "late_chamfer"])
+                    w.writerow(["epoch", "step", "train_time_s", "motion_ratio", "late_chamfer", "val_loss"])
+                # The checkpoint is chosen by val/loss: the column shows what that choice tracks.
+                val_loss = trainer.callback_metrics.get("val/loss")
                 w.writerow([trainer.current_epoch, trainer.global_step, round(elapsed, 2),
-                            scores["motion_ratio"], scores["late_chamfer"]])
+                            scores["motion_ratio"], scores["late_chamfer"],
+                            float(val_loss) if val_loss is not None else float("nan")])

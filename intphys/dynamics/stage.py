@@ -92,15 +92,20 @@ def build_datamodule(cfg: DictConfig, index: DatasetIndex, clouds_dir: Path | No
         n_history=cfg.dynamics.n_history, horizon=d.horizon, val_horizon=d.val_horizon,
         batch_size=d.batch_size, shape_spacing=cfg.dynamics.graph.shape_spacing * radius_m(cfg),
         source=d.source, start_stride=d.start_stride, max_particles=d.max_particles,
-        num_workers=d.num_workers, seed=cfg.seed, burn_in=d.burn_in)
+        num_workers=d.num_workers, seed=cfg.seed, burn_in=d.burn_in, frame_stride=frame_stride(cfg))
+
+
+def frame_stride(cfg: DictConfig) -> int:
+    """s: the frames one model step spans (``dynamics.frame_stride``; docs/dynamics.md)."""
+    return int(cfg.dynamics.get("frame_stride", 1))
 
 
 def normalisation_scale(index: DatasetIndex, dm: PointCloudDataModule, radius: float) -> float:
-    """Metres/frame per normalised velocity unit.
+    """Metres/step per normalised velocity unit (a step spans ``dm.frame_stride`` frames).
 
     From the dataset metadata when it has the shapes' per-frame displacement statistics
-    (``stats.shape_displacement_mean/std``: RMS displacement magnitude), else computed
-    from the training episodes' moving shapes. Shapes, not particles: the simulator's
+    (``stats.shape_displacement_mean/std``: RMS displacement magnitude, times the stride),
+    else computed from the training episodes' moving shapes. Shapes, not particles: the simulator's
     particles are ground truth that the model must not depend on.
     """
     stats = index.meta.get("stats") or {}
@@ -108,14 +113,14 @@ def normalisation_scale(index: DatasetIndex, dm: PointCloudDataModule, radius: f
     if mean is not None and std is not None:
         value = float(np.sqrt(np.sum(np.square(mean)) + np.sum(np.square(std))))
         if np.isfinite(value) and value > VEL_SCALE_FLOOR * radius:
-            return value
+            return value * dm.frame_stride
     return velocity_scale(dm.episodes("train"), floor=VEL_SCALE_FLOOR * radius)
 
 
-def acceleration_scale(frame_dt: float) -> float:
-    """Metres/frame^2 per normalised acceleration unit: g dt^2, the velocity change that
-    gravity gives in one frame (physics.py's integration)."""
-    return GRAVITY_M_S2 * float(frame_dt) ** 2
+def acceleration_scale(step_dt: float) -> float:
+    """Metres/step^2 per normalised acceleration unit: g dt^2, the velocity change that
+    gravity gives in one model step of ``step_dt`` seconds (physics.py's integration)."""
+    return GRAVITY_M_S2 * float(step_dt) ** 2
 
 
 def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> ParticleSimulator:
@@ -124,10 +129,11 @@ def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> P
     return ParticleSimulator(
         classes=index.classes, materials=index.materials, n_history=d.n_history, radius=radius,
         max_neighbours=g.max_neighbours, network=OmegaConf.to_container(d.network, resolve=True),
-        vel_scale=vel_scale, acc_scale=acceleration_scale(cfg.scenario.frame_dt),
+        vel_scale=vel_scale, acc_scale=acceleration_scale(cfg.scenario.frame_dt * frame_stride(cfg)),
         bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
         rigid_link_radius=g.rigid_link_radius * radius, shape_spacing=g.shape_spacing * radius,
-        feature_clip=g.feature_clip, gravity=[0.0, 0.0, -1.0] if d.gravity_prior else None)
+        feature_clip=g.feature_clip, gravity=[0.0, 0.0, -1.0] if d.gravity_prior else None,
+        frame_stride=frame_stride(cfg))
 
 
 def median_spacing(episodes: Sequence[EpisodeClouds], max_frames: int = 64) -> float | None:
@@ -174,7 +180,8 @@ def rollout_probe(index: DatasetIndex, dm: PointCloudDataModule, out_dir: Path) 
     """The validation-rollout probe (``probe.py``) over the episodes that validate."""
     split = "val" if dm.episodes("val") else "train"
     free = [c for c, k in enumerate(class_materials(index.classes, index.materials)) if k >= 0]
-    return RolloutProbe(dm.val_episodes(), index.episode_paths(split), free, out_dir / "curve.csv")
+    return RolloutProbe(dm.val_episodes(), index.episode_paths(split), free, out_dir / "curve.csv",
+                        frame_stride=dm.frame_stride)
 
 
 def rollout_chamfer(predict: Callable, episodes: Sequence[EpisodeClouds], n_history: int,

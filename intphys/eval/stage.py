@@ -184,10 +184,11 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
     perc = {m: [] for m in sorted(set(st.free.values()))}
     floors = []
     out = SplitOutcome({}, {}, None)
+    stride = st.model.frame_stride   # every method is scored on the frames one model step reaches
     for path in tqdm(paths, desc=f"evaluate {split}", unit="episode"):
-        ep = read_episode(path, images=False)
+        ep = read_episode(path, images=False, frame_stride=stride)
         name = path.stem
-        clouds = read_point_clouds(st.pts_dir / f"{name}.h5")[0] if st.pts_dir else None
+        clouds = read_point_clouds(st.pts_dir / f"{name}.h5")[0][::stride] if st.pts_dir else None
         init_p, init_c = start_cloud(st.cfg, clouds, ep, st.free, name)
         if len(init_p) == 0:
             continue
@@ -209,6 +210,7 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
                     if np.isfinite(ch):
                         perc[mat].append(ch)
             floors.append(perception_floor(clouds, ep.positions, ep.class_id, st.free, horizon))
+        # Per model step: the simulator's time for the frames one step spans.
         out.engine_times.append(ep.attrs["sim"]["wall_time_s"] / max(ep.n_frames - 1, 1))
         out.engine_name = ep.attrs["sim"].get("engine", "genesis")
         if split == "test" and len(out.stiff_inputs) < 2:
@@ -303,6 +305,7 @@ def run_evaluate(cfg: DictConfig) -> dict:
                # (gt_particles: the same model trained on the simulator's particles).
                "model": cfg.baseline.name if cfg.baseline.name != "none" else "learned",
                "source": cfg.dynamics.data.source,
+               "frame_stride": st.model.frame_stride,   # steps, curves and videos are every s-th frame
                "perception_chamfer": perception_err, "perception_floor": floors,
                "quantities": list(st.quantities),
                "timings": stage_timings(cfg, dyn, results, engine_times, engine_name, st.pts_dir),
@@ -403,13 +406,13 @@ def stiff_cases(cfg, model, inputs, free, bounds) -> list[dict]:
             rs.append(roll(p2.astype(np.float32), c2, s, ep, h))
         record(case, rs, f"start cloud with {factor}x the inferred points")
     if "fast_actions" in ev.stiff_cases:
-        rs = fast_action_rollouts(cfg, roll, inputs, free)
+        rs = fast_action_rollouts(cfg, roll, inputs, free, model.frame_stride)
         record("fast_actions", rs, "episodes generated with actions 2x as fast; start from simulator "
                                    "particles thinned (FPS) to the inferred cloud size")
     return rows
 
 
-def fast_action_rollouts(cfg, roll, inputs, free) -> list:
+def fast_action_rollouts(cfg, roll, inputs, free, frame_stride: int = 1) -> list:
     from intphys.sim.isolated import generate_isolated
 
     fast = copy.deepcopy(cfg)  # a shallow DictConfig copy would share (and change) cfg.generate
@@ -425,7 +428,7 @@ def fast_action_rollouts(cfg, roll, inputs, free) -> list:
     n_init = int(np.median([len(p) for _, _, p, _, _, _ in inputs])) if inputs else 64
     rs = []
     for path in [p for split in ("train", "val", "test", "extrapolate") for p in ds.episode_paths(split)]:
-        ep = read_episode(path, images=False)
+        ep = read_episode(path, images=False, frame_stride=frame_stride)
         keep = np.isin(ep.class_id, list(free))
         p0, c0 = ep.positions[0][keep], ep.class_id[keep]
         idx = fps_indices(p0, n_init)

@@ -71,3 +71,18 @@ def test_corrupt_file_error_names_the_file(tmp_path, damage):
     assert str(path) in str(e.value)
     with pytest.raises(CorruptEpisodeError):
         read_attrs(path)
+
+
+def test_frame_stride_keeps_every_sth_frame_and_scales_dt(tmp_path):
+    ep = tiny_episode(T=7)
+    path = write_episode(tmp_path / "e.h5", ep)
+    back = read_episode(path, images=False, frame_stride=3)
+    assert back.n_frames == 3                                   # frames 0, 3, 6
+    np.testing.assert_array_equal(back.positions, ep.positions[[0, 3, 6]])
+    np.testing.assert_array_equal(back.shapes["pusher"]["points"], ep.shapes["pusher"]["points"][[0, 3, 6]])
+    np.testing.assert_array_equal(back.actions, ep.actions[[0, 3, 6]])
+    assert back.attrs["dt"] == pytest.approx(3 * 0.033)
+    assert back.attrs["frame_stride"] == 3 and back.attrs["file_n_frames"] == 7 and back.attrs["n_frames"] == 3
+    assert "frame_stride" not in read_episode(path, images=False).attrs
+    with pytest.raises(ValueError, match="frame_stride=0"):
+        read_episode(path, frame_stride=0)

@@ -177,3 +177,15 @@ def test_d_min_follows_the_spacing_of_the_training_clouds(toy_dataset):
         cfg.dynamics.loss.d_min_factor = None
     from intphys.config import d_min_m
     assert stage.spacing_threshold(cfg, dm) == pytest.approx(d_min_m(cfg.scenario))
+
+
+def test_frame_stride_windows_step_over_frames(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.frame_stride=3"], T=13)
+    index, dm = datamodule(cfg, points)
+    ep = dm.episodes("train")[0]
+    assert ep.n_frames == 5 and len(ep.shapes) == 5                      # frames 0, 3, 6, 9, 12
+    clouds, _ = read_point_clouds(points / f"{ep.name}.h5")
+    np.testing.assert_array_equal(ep.frames[2][0], clouds[6][0][np.isin(clouds[6][1], [1])])
+    sim = stage.build_simulator(cfg, index, vel_scale=1.0)
+    assert sim.frame_stride == 3
+    assert sim.config["acc_scale"] == pytest.approx(stage.acceleration_scale(3 * cfg.scenario.frame_dt))
