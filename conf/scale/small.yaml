@@ -54,13 +54,13 @@ dynamics:
     # took 1.30 s with 32 and 0.84 s with 16 (one thread).
     max_neighbours: 20
   # One model step spans 4 frames (0.13 s): per frame the liquid moves less than the
-  # inferred clouds' own error, so a Chamfer loss preferred copy-last over the true
-  # future for 8-12 frames; with 4 frames a step and 8-step rollouts from frame 0 the
-  # loss sees the pour, and a training step costs a quarter (docs/dynamics.md, "Time step").
+  # inferred clouds' own error (a Chamfer loss against them preferred copy-last over the
+  # simulator's future for 8-12 frames); 4 frames a step gives the rollouts a quarter of
+  # the steps, so training and evaluation cost less per episode (docs/dynamics.md).
   frame_stride: 4
   data:
-    horizon: 8                  # model steps (32 frames) of each training rollout ...
-    val_horizon: 11             # ... and of validation: the whole 48-frame episode
+    horizon: 3                  # model steps (12 frames) with a loss; 8 gave half the steps in 240 s and swung more
+    val_horizon: 11             # validation rolls the whole 48-frame episode out
     start_stride: 1
     burn_in: true               # windows start at frame 0 (at rest), warm up to t0
   loss:
@@ -74,6 +74,6 @@ dynamics:
   # The wall-clock budget decides (Lightning Timer; the best checkpoint is kept); the
   # epoch cap only bounds a fast machine. 240 s: the ground-truth-particle model reached
   # its validation motion ratio of ~1 within it (docs/dynamics.md, the training curve).
-  epochs: {fluid_pour: 40, fluid_cube_shake: 40, granular_push: 40}
+  epochs: {fluid_pour: 200, fluid_cube_shake: 200, granular_push: 200}
   max_time_s: 240
   num_threads: 2                # hundreds of points per cloud now: the second core pays
