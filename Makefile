@@ -19,8 +19,8 @@ bench: setup
 
 # Pictures in docs/ (each made by a command; see docs/simulation.md, docs/perception.md).
 docs-figures: setup
-	$(PY) -m intphys.render.figures
+	$(PY) -m scripts.scene_figures
 	for sc in fluid_pour fluid_cube_shake granular_push; do \
 	  for st in generate perception points; do $(PY) run.py stage=$$st scenario=$$sc || exit 1; done; \
-	  $(PY) -m intphys.perception.figures scenario=$$sc || exit 1; \
+	  $(PY) -m scripts.perception_figures scenario=$$sc || exit 1; \
 	done

@@ -2,7 +2,7 @@
 
     python -m benchmarks.bench_dynamics [--sizes 300 700 2000 5000] [--repeats 15] [--threads 2] [--compile]
     python -m benchmarks.bench_dynamics --profile 300 --threads 1     # where the default step's time goes
-    python -m benchmarks.bench_dynamics --allocator --threads 2       # what intphys.runtime's setting buys
+    python -m benchmarks.bench_dynamics --allocator --threads 2       # what intphys.shared.runtime's setting buys
     python -m benchmarks.bench_dynamics --device cuda                 # the table on a GPU (synchronised timers)
 
 A synthetic FluidPour-like scene: 80 % of the nodes are free points in a cube whose
@@ -45,7 +45,7 @@ import torch
 
 from intphys.dynamics.graph import build_graph
 from intphys.dynamics.physics import ParticleSimulator
-from intphys.runtime import keep_freed_memory
+from intphys.shared.runtime import keep_freed_memory
 
 DELTA = 0.04            # FluidPour: 0.2 paper units x 0.2 m
 TARGET_NEIGHBOURS = 25
@@ -258,7 +258,7 @@ def main(argv=None) -> None:
     ap.add_argument("--profile", type=int, default=None, metavar="NODES",
                     help="instead of the table: profile the default step at NODES nodes")
     ap.add_argument("--allocator", action="store_true",
-                    help="instead of the table: glibc's defaults against intphys.runtime.keep_freed_memory")
+                    help="instead of the table: glibc's defaults against intphys.shared.runtime.keep_freed_memory")
     ap.add_argument("--pairs", type=int, default=3, help="child processes per allocator setting")
     ap.add_argument("--child", choices=["tuned", "untuned"], help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -17,13 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from intphys.compose import compose_config
-from intphys.config import n_views
-from intphys.data.episode import write_episode
-from intphys.render.cameras import camera_rig
-from intphys.render.raycast import MultiViewRenderer, render_opacity
-from intphys.sim.generate import assemble_episode, make_engine
-from intphys.sim.scenes import build_setting, sample_episode
+from intphys.generate.episodes import assemble_episode, make_engine
+from intphys.generate.raycast import MultiViewRenderer, render_opacity
+from intphys.generate.scenes import build_setting, sample_episode
+from intphys.shared.cameras import camera_rig
+from intphys.shared.compose import compose_config
+from intphys.shared.config import n_views
+from intphys.shared.episode import write_episode
 
 SCENES = ("fluid_pour", "fluid_cube_shake", "granular_push")
 
@@ -63,9 +63,9 @@ def bench(scenario: str, scale: str, setting: str, episodes: int) -> dict:
 
 def naive_frame(cfg, spec, ep, sim, naive, t, rng):
     """Render frame ``t`` with one renderer (one BVH) per view."""
-    from intphys.render.raycast import boxes_mesh, spheres_mesh
-    from intphys.sim.geometry import quat_to_matrix
-    from intphys.sim.scenes import shape_poses
+    from intphys.generate.geometry import quat_to_matrix
+    from intphys.generate.raycast import boxes_mesh, spheres_mesh
+    from intphys.generate.scenes import shape_poses
 
     T = sim.particles.shape[0]
     meshes = [spheres_mesh(sim.particles[t], 0.6 * spec.particles.size, spec.particles.class_id)]

@@ -31,14 +31,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from intphys.compose import compose_config
-from intphys.data.dataset import DatasetIndex
-from intphys.data.episode import read_episode
-from intphys.data.synthetic import write_synthetic_dataset
-from intphys.perception.extract import Grid, Projection
-from intphys.perception.rays import camera_centres
-from intphys.perception.stage import build_parts, make_extractor
+from intphys.generate.synthetic import write_synthetic_dataset
+from intphys.perception.stage import build_parts
 from intphys.perception.views import encode_views
+from intphys.points.extract import Grid, Projection
+from intphys.points.stage import make_extractor
+from intphys.shared.cameras import camera_centres
+from intphys.shared.compose import compose_config
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import read_episode
 
 SCENES = ("fluid_pour", "fluid_cube_shake", "granular_push")
 

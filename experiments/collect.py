@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from intphys.eval.plots import error_vs_runtime
+from intphys.evaluate.plots import error_vs_runtime
 
 
 def _job_order(metrics_path: Path):

@@ -15,35 +15,18 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from intphys.config import ConfigError, validate
-from intphys.data.dataset import MissingStageOutput
-from intphys.runtime import keep_freed_memory
+from intphys.shared.config import ConfigError, validate
+from intphys.shared.dataset import MissingStageOutput
+from intphys.shared.runtime import keep_freed_memory
+from intphys.shared.stages import PIPELINE, stage_runner
 
 log = logging.getLogger("intphys")
 CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
 
 
 def run_stage(cfg: DictConfig, stage: str) -> dict:
-    """Run one named stage and return its summary."""
-    if stage == "generate":
-        from intphys.sim.isolated import generate_isolated
-        return generate_isolated(cfg)
-    if stage == "perception":
-        from intphys.perception.stage import run_perception
-        return run_perception(cfg)
-    if stage == "points":
-        from intphys.perception.stage import run_points
-        return run_points(cfg)
-    if stage == "dynamics":
-        from intphys.dynamics.stage import run_dynamics
-        return run_dynamics(cfg)
-    if stage == "evaluate":
-        from intphys.eval.stage import run_evaluate
-        return run_evaluate(cfg)
-    raise ConfigError(f"invalid config: stage={stage!r}")
-
-
-PIPELINE = ("generate", "perception", "points", "dynamics", "evaluate")
+    """Run one named stage (``intphys.shared.stages``) and return its summary."""
+    return stage_runner(stage)(cfg)
 
 
 def run(cfg: DictConfig) -> dict:
@@ -143,7 +126,7 @@ def tidy_library_logging() -> None:
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
 def hydra_main(cfg: DictConfig) -> None:
     tidy_library_logging()
-    keep_freed_memory()   # many short-lived (E, H) buffers per dynamics step: see intphys/runtime.py
+    keep_freed_memory()   # many short-lived (E, H) buffers per dynamics step: see intphys/shared/runtime.py
     try:
         run(cfg)
     except ConfigError as e:

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from omegaconf import DictConfig, open_dict
 
-from intphys.compose import compose_config
-from intphys.runtime import keep_freed_memory
+from intphys.shared.compose import compose_config
+from intphys.shared.runtime import keep_freed_memory
 
 keep_freed_memory()   # as run.py does: tests then time and run what users run
 
@@ -41,7 +41,7 @@ def genesis_cache(tmp_path_factory) -> Path:
 @pytest.fixture
 def pour(make_cfg):
     """A tiny FluidPour dataset made by the analytic stand-in (seconds, no physics engine)."""
-    from intphys.data.synthetic import write_synthetic_dataset
+    from intphys.generate.synthetic import write_synthetic_dataset
 
     cfg = make_cfg(["scenario=fluid_pour"])
     write_synthetic_dataset(cfg)

@@ -5,11 +5,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import compose_cfg
 from hydra.errors import MissingConfigException
 from omegaconf import open_dict
 
-from conftest import compose_cfg
-from intphys.config import ConfigError, d_min_m, delta_m, grid_extent_m, validate
+from intphys.shared.config import ConfigError, d_min_m, delta_m, grid_extent_m, validate
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -83,7 +83,7 @@ def test_lengths_use_the_scene_unit():
 
 
 def test_scales_keep_the_extrapolate_setting_largest():
-    from intphys.sim.scenes import build_setting
+    from intphys.generate.scenes import build_setting
 
     for scenario in ("fluid_pour", "fluid_cube_shake", "granular_push"):
         cfg = compose_cfg([f"scenario={scenario}", "scale=small"])

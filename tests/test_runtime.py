@@ -1,4 +1,4 @@
-"""intphys.runtime: the allocator setting is applied once and reports whether it took."""
+"""intphys.shared.runtime: the allocator setting is applied once and reports whether it took."""
 
 from __future__ import annotations
 

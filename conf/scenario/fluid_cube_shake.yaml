@@ -6,7 +6,7 @@ materials: [fluid, rigid]
 shapes: [container]
 classes: [background, fluid, cube, container]
 cubes: true
-quantities: [cube_position_error, fluid_in_container]   # what the evaluation measures, predicted vs simulator (intphys/eval/quantities.py)
+quantities: [cube_position_error, fluid_in_container]   # what the evaluation measures, predicted vs simulator (intphys/evaluate/quantities.py)
 fluid:
   particle_size_m: 0.007
   viscosity: 0.005

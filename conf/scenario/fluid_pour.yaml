@@ -8,7 +8,7 @@ materials: [fluid]              # free matter the dynamics model predicts
 shapes: [source_container, target_container]   # known (actuated or static) shapes
 classes: [background, fluid, source_container, target_container]   # mask ids 0..3
 cubes: false
-quantities: [poured_fraction]   # what the evaluation measures, predicted vs simulator (intphys/eval/quantities.py)
+quantities: [poured_fraction]   # what the evaluation measures, predicted vs simulator (intphys/evaluate/quantities.py)
 fluid:
   particle_size_m: 0.007        # at scale=paper; smaller scales coarsen it
   viscosity: 0.005

@@ -9,7 +9,7 @@ materials: [granular]
 shapes: [pusher]
 classes: [background, granular, pusher]
 cubes: false
-quantities: [push_displacement]   # what the evaluation measures, predicted vs simulator (intphys/eval/quantities.py)
+quantities: [push_displacement]   # what the evaluation measures, predicted vs simulator (intphys/evaluate/quantities.py)
 granular:
   particle_size_m: 0.006
   grid_density: 106.7           # MPM grid cells per metre

@@ -164,16 +164,3 @@ def connected_components(pos: torch.Tensor, batch: torch.Tensor, radius: float) 
     return torch.as_tensor(labels, dtype=torch.long, device=pos.device)
 
 
-def voxel_subsample(points: np.ndarray, voxel: float) -> np.ndarray:
-    """Indices (M',) of one point per occupied voxel of edge ``voxel`` in points (M, 3).
-
-    Deterministic (the first point of each voxel, in index order), so the same indices
-    applied to every frame of a moving shape keep its point correspondence. The grid is
-    anchored at the points' minimum corner, so shifting the points selects the same ones.
-    """
-    points = np.asarray(points, dtype=np.float64)
-    if len(points) == 0 or voxel <= 0:
-        return np.arange(len(points))
-    cells = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
-    _, first = np.unique(cells, axis=0, return_index=True)
-    return np.sort(first)

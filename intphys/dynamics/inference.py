@@ -18,7 +18,7 @@ point order as ``init_points``. Free points start with zero history unless
 history afterwards. Positions are clamped into the scene bounds; ``return_info=True``
 also returns the ``StepInfo`` (clamped count, neighbours).
 
-The copy-last baseline with the same signature is ``intphys.baselines.copy_last.rollout``.
+The copy-last baseline with the same signature is ``intphys.dynamics.copy_last.rollout``.
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from intphys.dynamics.graph import voxel_subsample
 from intphys.dynamics.physics import ParticleSimulator, StepInfo
-from intphys.training import finite_or_raise
+from intphys.shared.pointsets import voxel_subsample
+from intphys.shared.training import finite_or_raise
 
 log = logging.getLogger(__name__)
 SIMULATOR_KEY = "simulator_config"

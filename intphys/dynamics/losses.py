@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import torch
 
-from intphys.eval.metrics import chamfer_distance, emd, spacing_loss
+from intphys.shared.pointsets import chamfer_distance, emd, spacing_loss
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """``DynamicsModule``: the thin LightningModule around the physics wrapper.
 
 Glossary: B samples, H rollout steps, N packed free points (batch layout in
-``intphys.data.pointclouds``).
+``intphys.dynamics.data``).
 
 Each step rolls the simulator out over the batch's H frames from all-zero free-point
 history (or observed history for the ground-truth-particle baseline) and applies
@@ -27,7 +27,7 @@ from hydra.utils import instantiate
 from intphys.dynamics.inference import SIMULATOR_KEY
 from intphys.dynamics.losses import LossWeights, rollout_loss
 from intphys.dynamics.physics import ParticleSimulator, StepInfo
-from intphys.training import NonFiniteError
+from intphys.shared.training import NonFiniteError
 
 
 def random_walk_noise(pos: torch.Tensor, hist: torch.Tensor, std: float) -> tuple[torch.Tensor, torch.Tensor]:

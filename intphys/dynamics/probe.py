@@ -28,9 +28,9 @@ import lightning as L
 import numpy as np
 import torch
 
-from intphys.data.episode import read_episode
-from intphys.data.pointclouds import EpisodeClouds
-from intphys.eval.motion import late_start, matched_chamfer
+from intphys.dynamics.data import EpisodeClouds
+from intphys.shared.episode import read_episode
+from intphys.shared.pointsets import late_start, matched_chamfer
 
 
 def late_matched_chamfer(pred: np.ndarray, truth: np.ndarray) -> float:

@@ -31,16 +31,23 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from intphys.config import ConfigError, d_min_m, delta_m
-from intphys.data.dataset import DatasetIndex, MissingStageOutput, write_json_atomic
-from intphys.data.keys import config_key
-from intphys.data.pointclouds import EpisodeClouds, PointCloudDataModule, velocity_scale
+from intphys.dynamics.data import EpisodeClouds, PointCloudDataModule, velocity_scale
 from intphys.dynamics.inference import load_dynamics, rollout
 from intphys.dynamics.module import DynamicsModule
-from intphys.dynamics.physics import ParticleSimulator, StepInfo, class_materials
+from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.dynamics.probe import RolloutProbe
-from intphys.eval.metrics import chamfer_distance
-from intphys.training import make_trainer, resume_checkpoint
+from intphys.points import stage as points_stage
+from intphys.shared.config import ConfigError, d_min_m, delta_m
+from intphys.shared.dataset import (
+    DatasetIndex,
+    MissingStageOutput,
+    make_command,
+    write_json_atomic,
+)
+from intphys.shared.keys import config_key
+from intphys.shared.materials import class_materials
+from intphys.shared.pointsets import chamfer_distance
+from intphys.shared.training import make_trainer, resume_checkpoint
 
 log = logging.getLogger("intphys.dynamics")
 STAGE = "dynamics"
@@ -50,16 +57,11 @@ GRAVITY_M_S2 = 9.81
 
 
 def points_dir(cfg: DictConfig) -> Path:
-    """Folder of the inferred point clouds (the perception stage's output)."""
-    cmd = f"python run.py stage=points scenario={cfg.scenario.name} scale={cfg.scale.name}"
-    try:
-        from intphys.perception.stage import points_dir as perception_points_dir
-    except ImportError as e:
-        raise MissingStageOutput(f"no inferred point clouds (perception stage unavailable: {e}). "
-                                 f"Make them with: {cmd}") from e
-    path = Path(perception_points_dir(cfg))
+    """Folder of the inferred point clouds (the points stage's output); a clear error
+    naming the command that makes them when it is missing."""
+    path = Path(points_stage.points_dir(cfg))
     if not path.is_dir():
-        raise MissingStageOutput(f"no inferred point clouds at {path}. Make them with: {cmd}")
+        raise MissingStageOutput(f"no inferred point clouds at {path}. Make them with: {make_command('points', cfg)}")
     return path
 
 
@@ -223,12 +225,12 @@ def _model_predictor(model: ParticleSimulator) -> Callable:
 
 
 def _copy_last(pos, kind, shapes, horizon, info):
-    from intphys.baselines.copy_last import rollout as copy_last_rollout
+    from intphys.dynamics.copy_last import rollout as copy_last_rollout
 
     return copy_last_rollout(None, pos, kind, None, horizon)
 
 
-def run_dynamics(cfg: DictConfig) -> dict:
+def run(cfg: DictConfig) -> dict:
     """Train (or reuse) the dynamics model of ``cfg``; return the summary (module docstring)."""
     threads = cfg.dynamics.get("num_threads")
     if not threads:

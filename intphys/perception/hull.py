@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from intphys.perception.rays import inside_image, project
+from intphys.shared.cameras import inside_image, project
 
 
 def dilate(fg: Tensor, px: int) -> Tensor:
@@ -31,6 +31,14 @@ def dilate(fg: Tensor, px: int) -> Tensor:
     shape = fg.shape
     x = fg.reshape(-1, 1, *shape[-2:]).float()
     return (F.max_pool2d(x, 2 * px + 1, stride=1, padding=px) > 0.5).reshape(shape)
+
+
+def hull_test(on_fg: Tensor, inside: Tensor, view_dim: int, min_views: int = 1) -> Tensor:
+    """The silhouette test, one definition for the renderer and the read-out: a point is
+    in the hull when every view it falls inside sees foreground there and at least
+    ``min_views`` views see it at all (one silhouette alone leaves an unbounded cone).
+    on_fg, inside: bool, views along ``view_dim``; returns that dimension reduced."""
+    return (on_fg | ~inside).all(view_dim) & (inside.sum(view_dim) >= max(1, int(min_views)))
 
 
 @dataclass
@@ -56,7 +64,7 @@ class MaskHull:
         u = uv[..., 0].floor().long().clamp(0, W - 1)
         v = uv[..., 1].floor().long().clamp(0, H - 1)
         on_fg = torch.gather(self.fg.flatten(2), 2, v * W + u)          # (B, V, P)
-        return (on_fg | ~inside).all(1) & inside.any(1)
+        return hull_test(on_fg, inside, view_dim=1)
 
     def interval(self, origins: Tensor, dirs: Tensor, near: Tensor, far: Tensor, n_probe: int) -> tuple[Tensor, Tensor, Tensor]:
         """Where each ray crosses the hull, probed at ``n_probe`` points in [near, far].

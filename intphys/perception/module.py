@@ -34,9 +34,9 @@ Glossary: B batch (frames), Vs source views, R rays per frame, H x W image size.
 
 from __future__ import annotations
 
+import lightning as L
 import torch
 import torch.nn.functional as F
-import lightning as L
 from lightning.pytorch.loggers import TensorBoardLogger
 from torch import Tensor, nn
 from torchmetrics.image import PeakSignalNoiseRatio

@@ -29,8 +29,8 @@ import torch
 from torch import Tensor, nn
 
 from intphys.perception.hull import MaskHull
-from intphys.perception.rays import ray_box
 from intphys.perception.views import SourceViews
+from intphys.shared.cameras import ray_box
 
 
 def clean_density(sigma: Tensor, sigma_max: float) -> Tensor:

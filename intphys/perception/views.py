@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from intphys.perception.rays import inside_image, project
+from intphys.shared.cameras import inside_image, project
 
 
 @dataclass

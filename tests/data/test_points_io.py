@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from intphys.data.episode import CorruptEpisodeError
-from intphys.data.points_io import read_point_clouds, write_point_clouds
+from intphys.shared.episode import CorruptEpisodeError
+from intphys.shared.points_io import read_point_clouds, write_point_clouds
 
 
 def test_variable_size_clouds_round_trip_including_empty_frames(tmp_path):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from intphys.config import delta_m
 from intphys.dynamics import stage
+from intphys.shared.config import delta_m
 
 from .conftest import small_simulator
 
@@ -40,15 +40,14 @@ def test_ablations_change_the_loss_and_the_radius(make_cfg):
 
 def test_gt_particle_baseline_switches_the_data(make_cfg):
     cfg = make_cfg(["baseline=gt_particles"])
-    from intphys.baselines import gt_particles
-
-    assert gt_particles.is_active(cfg) and gt_particles.settings(cfg)["observed_history"]
+    d = cfg.dynamics.data
+    assert d.source == "particles" and d.observed_history and not d.burn_in
     w = stage.build_module(cfg, small_simulator(), 0.01).weights
     assert w.position == 1.0 and w.spacing == 0.0
 
 
 def test_observed_history_needs_particles(make_cfg):
-    from intphys.config import ConfigError
+    from intphys.shared.config import ConfigError
 
     cfg = make_cfg(["dynamics.data.observed_history=true"])
     with pytest.raises(ConfigError, match="source=particles"):

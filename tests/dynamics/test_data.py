@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from intphys.data.dataset import DatasetIndex
-from intphys.data.episode import CorruptEpisodeError
-from intphys.data.points_io import read_point_clouds, write_point_clouds
 from intphys.dynamics import stage
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import CorruptEpisodeError
+from intphys.shared.points_io import read_point_clouds, write_point_clouds
 
 
 def datamodule(cfg, points, **over):
@@ -134,7 +134,7 @@ def test_burn_in_windows_start_at_frame_0_and_batch_by_start(toy_dataset):
 
 
 def test_same_start_batches_reshuffle_each_epoch(toy_dataset):
-    from intphys.data.pointclouds import SameStartBatches
+    from intphys.dynamics.data import SameStartBatches
 
     cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.data.burn_in=true"], T=12)
     _, dm = datamodule(cfg, points)
@@ -146,7 +146,7 @@ def test_same_start_batches_reshuffle_each_epoch(toy_dataset):
 
 
 def test_particle_subset_is_the_same_in_any_split_order():
-    from intphys.data.pointclouds import particle_subset
+    from intphys.dynamics.data import particle_subset
 
     cls = np.array([0, 1, 1, 2, 1, 1, 1, 3, 1])
     a = particle_subset(cls, ["background", "fluid", "container", "x"], ["fluid"], 3, 0, "env1_0000")
@@ -158,7 +158,7 @@ def test_particle_subset_is_the_same_in_any_split_order():
 
 
 def test_observed_history_is_zero_at_frame_0_and_the_true_velocity_later():
-    from intphys.data.pointclouds import observed_history
+    from intphys.dynamics.data import observed_history
 
     frames = [np.full((2, 3), float(t * t)) for t in range(6)]             # x_t = t^2
     assert (observed_history(frames, 0, 3) == 0).all()                     # at rest before frame 0
@@ -175,7 +175,7 @@ def test_d_min_follows_the_spacing_of_the_training_clouds(toy_dataset):
     from omegaconf import open_dict
     with open_dict(cfg):
         cfg.dynamics.loss.d_min_factor = None
-    from intphys.config import d_min_m
+    from intphys.shared.config import d_min_m
     assert stage.spacing_threshold(cfg, dm) == pytest.approx(d_min_m(cfg.scenario))
 
 

@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from intphys.dynamics.graph import (build_graph, connected_components, radius_neighbours, squared_distances,
-                                   voxel_subsample)
+from intphys.dynamics.graph import (
+    build_graph,
+    connected_components,
+    radius_neighbours,
+    squared_distances,
+)
+from intphys.shared.pointsets import voxel_subsample
 
 
 def brute_pairs(a, b, r, exclude_self):

@@ -9,7 +9,12 @@ import math
 import pytest
 import torch
 
-from intphys.dynamics.network import EdgeSegments, EncodePropagateDecode, bucket_rows, pad_rows
+from intphys.dynamics.network import (
+    EdgeSegments,
+    EncodePropagateDecode,
+    bucket_rows,
+    pad_rows,
+)
 
 
 def random_graph(V=30, E=120, seed=0):

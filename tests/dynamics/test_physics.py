@@ -8,7 +8,7 @@ import torch
 
 from intphys.dynamics.inference import rollout
 from intphys.dynamics.rigid import rigid_projection
-from intphys.training import NonFiniteError
+from intphys.shared.training import NonFiniteError
 
 from .conftest import small_simulator
 

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import torch
 
-from intphys.baselines.copy_last import rollout as copy_last
-from intphys.data.dataset import DatasetIndex
-from intphys.data.episode import read_episode
-from intphys.data.synthetic import write_synthetic_dataset
 from intphys.dynamics import stage
+from intphys.dynamics.copy_last import rollout as copy_last
 from intphys.dynamics.inference import load_dynamics, rollout
-from intphys.training import NonFiniteError
+from intphys.generate.synthetic import write_synthetic_dataset
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import read_episode
+from intphys.shared.training import NonFiniteError
 
 from .toy_data import pseudo_inferred_clouds
 
@@ -41,7 +41,7 @@ def synthetic(make_cfg, tmp_path, monkeypatch):
 @pytest.mark.parametrize("scene", SCENES)
 def test_fast_dev_run(synthetic, scene):
     cfg = synthetic(scene, ["debug=fast"])
-    summary = stage.run_dynamics(cfg)
+    summary = stage.run(cfg)
     assert summary["checkpoint"] is None and summary["avg_neighbours"] is not None
     assert summary["materials"] == list(cfg.scenario.materials)
 
@@ -49,7 +49,7 @@ def test_fast_dev_run(synthetic, scene):
 @pytest.mark.parametrize("scene", SCENES)
 def test_short_run_writes_checkpoint_events_and_reuses_them(synthetic, scene):
     cfg = synthetic(scene, [f"dynamics.epochs.{scene}=1"])
-    summary = stage.run_dynamics(cfg)
+    summary = stage.run(cfg)
     ckpt = summary["checkpoint"]
     assert ckpt and ckpt.endswith(".ckpt")
     assert np.isfinite(summary["test_chamfer"]) and np.isfinite(summary["copy_last_chamfer"])
@@ -75,7 +75,7 @@ def test_short_run_writes_checkpoint_events_and_reuses_them(synthetic, scene):
     pred = rollout(model, ep.positions[0, free], ep.class_id[free], shapes, horizon=ep.n_frames - 1, n_past=0)
     assert pred.shape == (ep.n_frames - 1, int(free.sum()), 3) and torch.isfinite(pred).all()
     # A second call reuses the finished key.
-    again = stage.run_dynamics(cfg)
+    again = stage.run(cfg)
     assert again == json.loads(json.dumps(summary))
 
 
@@ -90,12 +90,12 @@ def test_nan_loss_is_reported_with_episode_and_frames(synthetic, monkeypatch):
 
     monkeypatch.setattr(stage, "build_simulator", poisoned)
     with pytest.raises(NonFiniteError, match=r"episode \S+ frames \d+-\d+"):
-        stage.run_dynamics(cfg)
+        stage.run(cfg)
 
 
 def test_copy_last_baseline_trains_nothing(synthetic):
     cfg = synthetic("granular_push", ["baseline=copy_last"])
-    assert stage.run_dynamics(cfg)["checkpoint"] is None
+    assert stage.run(cfg)["checkpoint"] is None
     pts = torch.rand(5, 3)
     out = copy_last(None, pts, None, None, horizon=3)
     assert out.shape == (3, 5, 3) and torch.equal(out[2], pts)
@@ -108,5 +108,5 @@ def test_learned_dynamics_beats_copy_last(toy_dataset, monkeypatch):
     cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.epochs.fluid_pour=4", "dynamics.data.horizon=4"],
                               T=24, splits={"train": 8, "val": 1, "test": 2})
     monkeypatch.setattr(stage, "points_dir", lambda _cfg: points)
-    summary = stage.run_dynamics(cfg)
+    summary = stage.run(cfg)
     assert summary["test_chamfer"] < 0.8 * summary["copy_last_chamfer"], summary

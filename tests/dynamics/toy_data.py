@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
-from intphys.data.dataset import dataset_root, write_json_atomic
-from intphys.data.episode import Episode, write_episode
-from intphys.data.points_io import write_point_clouds
-from intphys.dynamics.physics import MATERIAL_OF_CLASS
+from intphys.shared.dataset import dataset_root, write_json_atomic
+from intphys.shared.episode import Episode, write_episode
+from intphys.shared.materials import MATERIAL_OF_CLASS
+from intphys.shared.points_io import write_point_clouds
 
 SPLITS = {"train": 4, "val": 1, "test": 1, "extrapolate": 1}
 
@@ -104,8 +104,8 @@ def pseudo_inferred_clouds(cfg: DictConfig, points_dir: Path, keep: float = 0.5,
     synthetic one): per frame a random ``keep`` of the particles, jittered and shuffled,
     plus a few points of each known shape labelled with its class (which the dynamics
     data module must drop: shape points come from the episode)."""
-    from intphys.data.dataset import DatasetIndex
-    from intphys.data.episode import read_episode
+    from intphys.shared.dataset import DatasetIndex
+    from intphys.shared.episode import read_episode
 
     index = DatasetIndex.from_config(cfg)
     rng = np.random.default_rng(seed)

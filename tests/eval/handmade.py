@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from intphys.data.episode import Episode
+from intphys.shared.episode import Episode
 
 
 def make_episode(positions: np.ndarray, class_id, classes: list[str], shapes: dict | None = None,

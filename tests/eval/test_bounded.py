@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-
 from conftest import compose_cfg
-from intphys.eval.rollouts import run_rollout
-from intphys.eval.stage import bounded, max_speed
+
+from intphys.evaluate.rollouts import run_rollout
+from intphys.evaluate.stage import bounded, max_speed
 
 
 def _moving(step_m: float):

@@ -6,20 +6,28 @@ import json
 import numpy as np
 import pytest
 import torch
-
 from handmade import make_episode
 from omegaconf import OmegaConf, open_dict
 
-from intphys.baselines import copy_last
 from intphys.cli import pipeline_summary
-from intphys.data.dataset import DatasetIndex
-from intphys.data.episode import read_episode
-from intphys.eval.motion import above_floor, perception_floor, summarise_floor
-from intphys.eval.quantities import resolve
-from intphys.eval.report import write_csv, write_report
-from intphys.eval.rollouts import fps_indices, free_classes, hold_last, run_rollout, score_step
-from intphys.eval.stage import (aggregate, make_figures, score_episode, start_cloud, summarise_method,
-                                summary_numbers, versus_copy_last, video_input)
+from intphys.dynamics import copy_last
+from intphys.evaluate.motion import above_floor, perception_floor, summarise_floor
+from intphys.evaluate.quantities import resolve
+from intphys.evaluate.report import write_csv, write_report
+from intphys.evaluate.rollouts import free_classes, hold_last, run_rollout, score_step
+from intphys.evaluate.stage import (
+    aggregate,
+    make_figures,
+    score_episode,
+    start_cloud,
+    summarise_method,
+    summary_numbers,
+    versus_copy_last,
+    video_input,
+)
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import read_episode
+from intphys.shared.pointsets import fps_indices
 
 
 def test_free_classes_only_the_scene_materials():
@@ -187,7 +195,7 @@ def test_summary_numbers_carry_the_verdict_and_the_motion_numbers():
 
 
 def test_particle_baseline_starts_from_the_training_subset(monkeypatch):
-    import intphys.data.pointclouds as pc
+    import intphys.dynamics.data as pc
 
     calls = []
 
@@ -208,11 +216,11 @@ def test_particle_baseline_starts_from_the_training_subset(monkeypatch):
 
 def test_particle_baseline_subset_matches_training(pour):
     """The evaluation's start cloud is the first frame the dynamics data module serves
-    for source=particles (needs ``intphys.data.pointclouds.particle_subset``)."""
-    import intphys.data.pointclouds as pc
+    for source=particles (needs ``intphys.dynamics.data.particle_subset``)."""
+    import intphys.dynamics.data as pc
 
     if not hasattr(pc, "particle_subset"):
-        pytest.skip("intphys.data.pointclouds.particle_subset not there yet")
+        pytest.skip("intphys.dynamics.data.particle_subset not there yet")
     cfg = pour
     with open_dict(cfg):
         cfg.dynamics.data.source, cfg.dynamics.data.max_particles = "particles", 20

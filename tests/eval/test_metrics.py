@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from intphys.eval.metrics import ChamferMetric, EMDMetric, chamfer_distance, emd, spacing_loss
+from intphys.shared.pointsets import chamfer_distance, emd, spacing_loss
 
 
 def naive_chamfer(x, y):
@@ -115,11 +115,3 @@ def test_spacing_coincident_points_and_gradient():
     assert torch.isfinite(xg.grad).all() and xg.grad.abs().sum() > 0
 
 
-def test_metric_wrappers_average_pairs():
-    pairs = [(torch.rand(5, 3), torch.rand(5, 3)) for _ in range(3)]
-    cm, em = ChamferMetric(), EMDMetric()
-    for x, y in pairs:
-        cm.update(x, y)
-        em.update(x, y)
-    assert cm.compute().item() == pytest.approx(sum(chamfer_distance(x, y).item() for x, y in pairs) / 3, rel=1e-5)
-    assert em.compute().item() == pytest.approx(sum(emd(x, y).item() for x, y in pairs) / 3, rel=1e-5)

@@ -7,10 +7,19 @@ import numpy as np
 import pytest
 import torch
 
-from intphys.eval.metrics import chamfer_distance
-from intphys.eval.motion import (above_floor, late_start, matched_chamfer, perception_floor, score_motion,
-                                 summarise_floor, summarise_motion)
-from intphys.eval.rollouts import fps_indices
+from intphys.evaluate.motion import (
+    above_floor,
+    perception_floor,
+    score_motion,
+    summarise_floor,
+    summarise_motion,
+)
+from intphys.shared.pointsets import (
+    chamfer_distance,
+    fps_indices,
+    late_start,
+    matched_chamfer,
+)
 
 FREE = {1: "fluid"}
 # Points 1 m apart: a shift by less than 0.5 m is each point's nearest-neighbour distance.

@@ -8,11 +8,20 @@ import pytest
 from handmade import make_episode, still_pose
 from omegaconf import OmegaConf, open_dict
 
-from intphys.data.dataset import generation_key
-from intphys.data.episode import Episode
-from intphys.eval.quantities import (QUANTITIES, cube_bodies, cube_position_error, fluid_in_container, inside_box,
-                                     poured_fraction, push_directions, push_displacement, resolve,
-                                     summarise_quantity)
+from intphys.evaluate.quantities import (
+    QUANTITIES,
+    cube_bodies,
+    cube_position_error,
+    fluid_in_container,
+    inside_box,
+    poured_fraction,
+    push_directions,
+    push_displacement,
+    resolve,
+    summarise_quantity,
+)
+from intphys.shared.dataset import generation_key
+from intphys.shared.episode import Episode
 
 POUR = ["background", "fluid", "source_container", "target_container"]
 SHAKE = ["background", "fluid", "cube", "container"]

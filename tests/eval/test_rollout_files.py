@@ -4,7 +4,7 @@ import h5py
 import numpy as np
 import pytest
 
-from intphys.eval.rollout_files import read_rollouts, write_rollouts
+from intphys.evaluate.rollout_files import read_rollouts, write_rollouts
 
 
 def test_rollouts_round_trip_through_plain_h5py(tmp_path):

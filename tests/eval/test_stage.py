@@ -1,4 +1,4 @@
-"""``run_evaluate`` end to end on a synthetic FluidPour dataset (the analytic stand-in), with
+"""The evaluate stage's ``run`` end to end on a synthetic FluidPour dataset (the analytic stand-in), with
 stand-ins for the trained parts: inferred clouds made from the particles and a "model"
 that lets the liquid sink 1 mm per step. Checks what the stage writes, not the physics."""
 
@@ -12,12 +12,12 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from intphys.data.dataset import DatasetIndex
-from intphys.data.episode import read_episode
-from intphys.data.points_io import write_point_clouds
 from intphys.dynamics import inference
-from intphys.eval import stage
-from intphys.perception.stage import points_dir
+from intphys.evaluate import stage
+from intphys.points.stage import points_dir
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import read_episode
+from intphys.shared.points_io import write_point_clouds
 
 
 def sinking(model, init_points, init_class, shape_points, horizon, **_):
@@ -59,7 +59,7 @@ def test_run_evaluate_writes_motion_quantities_floor_and_rollouts(pour, monkeypa
     monkeypatch.setattr(stage, "dynamics_summary", lambda cfg, index: {"checkpoint": "stand-in"})
     monkeypatch.setattr(inference, "load_dynamics", lambda path: None)
     monkeypatch.setattr(inference, "rollout", sinking)
-    summary = stage.run_evaluate(cfg)
+    summary = stage.run(cfg)
     out = Path(cfg.paths.output_dir) / "eval"
     m = strict_json((out / "metrics.json").read_text())
     assert m["quantities"] == ["poured_fraction"] and set(m["perception_floor"]) == {"test", "extrapolate"}

@@ -34,7 +34,8 @@ def test_table_of_two_runs(tmp_path, capsys):
 
 
 def test_training_curves_plot_every_run(tmp_path):
-    from experiments.training_curves import main as curves_main, read_curve
+    from experiments.training_curves import main as curves_main
+    from experiments.training_curves import read_curve
 
     for name, ratios in (("a", [0.1, 0.6, 0.9]), ("b", [0.0, -0.1, 0.05])):
         (tmp_path / name).mkdir()
@@ -51,7 +52,8 @@ def test_rollout_strip_picks_first_and_last_frames(tmp_path):
     import imageio.v3 as iio
     import numpy as np
 
-    from experiments.rollout_strip import main as strip_main, strip
+    from experiments.rollout_strip import main as strip_main
+    from experiments.rollout_strip import strip
 
     frames = np.stack([np.full((10, 20, 3), 10 * t, np.uint8) for t in range(7)])
     out = strip(frames, 3, 0.5)

@@ -8,11 +8,15 @@ import torch
 from omegaconf import OmegaConf
 from torch import nn
 
-from intphys.perception.extract import (Grid, PointExtractor, farthest_point_subsample, fps_count,
-                                        occupancy_from_density)
-from intphys.perception.rays import camera_centres, pixel_grid, pixel_rays
 from intphys.perception.views import SourceViews
-from intphys.render.cameras import camera_rig
+from intphys.points.extract import (
+    Grid,
+    PointExtractor,
+    farthest_point_subsample,
+    fps_count,
+    occupancy_from_density,
+)
+from intphys.shared.cameras import camera_centres, camera_rig, pixel_grid, pixel_rays
 
 CAMS = OmegaConf.create({"target_m": [0.0, 0.0, 0.1], "radius_m": 1.0, "elevations_deg": [20, 45, 20, 45, 20, 75],
                          "azimuths_deg": [0, 60, 120, 180, 240, 300], "fov_deg": 40})
@@ -62,7 +66,7 @@ def extractor(**kw):
 
 
 def run(ex, field):
-    from intphys.perception.extract import Projection
+    from intphys.points.extract import Projection
 
     K, E = rig()
     masks = sphere_masks(K, E)
@@ -137,7 +141,7 @@ def test_occluded_points_take_the_class_they_belong_to(grid):
     spheres = [((0.0, 0.0, 0.1), 0.08, 1), ((0.0, 0.0, 0.25), 0.05, 2)]
     ex = extractor(grid=grid)
     K, E = rig()
-    from intphys.perception.extract import Projection
+    from intphys.points.extract import Projection
 
     masks = sphere_masks(K, E, spheres)
     views = SourceViews(torch.zeros(1, 6, 1, 1, 1), K[None], E[None], (RES, RES))
@@ -151,7 +155,7 @@ def test_occluded_points_take_the_class_they_belong_to(grid):
 
 
 def test_points_inside_one_image_only_are_carved_with_min_views_2():
-    from intphys.perception.extract import Projection, carve
+    from intphys.points.extract import Projection, carve
 
     # Three grid points, two views, all-foreground masks: point 0 is inside both images,
     # point 1 inside view 0 only (a one-silhouette cone), point 2 in none.

@@ -4,9 +4,13 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from intphys.perception.field import ConditionedField, PositionalEncoding, masked_view_mean
+from intphys.perception.field import (
+    ConditionedField,
+    PositionalEncoding,
+    masked_view_mean,
+)
 from intphys.perception.views import SourceViews, encode_views, select_views
-from intphys.render.cameras import camera_rig
+from intphys.shared.cameras import camera_rig
 
 CAMS = OmegaConf.create({"target_m": [0.0, 0.0, 0.2], "radius_m": 1.0, "elevations_deg": [20, 45, 20, 70],
                          "azimuths_deg": [0, 90, 180, 270], "fov_deg": 50})

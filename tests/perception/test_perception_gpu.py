@@ -6,10 +6,10 @@ import torch
 from omegaconf import open_dict
 
 from intphys.cli import run
-from intphys.data.dataset import DatasetIndex
-from intphys.data.points_io import read_point_clouds
-from intphys.data.synthetic import write_synthetic_dataset
-from intphys.perception.stage import points_dir
+from intphys.generate.synthetic import write_synthetic_dataset
+from intphys.points.stage import points_dir
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.points_io import read_point_clouds
 
 pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")]
 

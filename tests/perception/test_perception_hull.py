@@ -5,10 +5,9 @@ from omegaconf import OmegaConf
 from torch import nn
 
 from intphys.perception.hull import MaskHull, dilate
-from intphys.perception.rays import pixel_grid, pixel_rays
 from intphys.perception.renderer import VolumeRenderer
 from intphys.perception.views import SourceViews
-from intphys.render.cameras import camera_rig
+from intphys.shared.cameras import camera_rig, pixel_grid, pixel_rays
 
 CAMS = OmegaConf.create({"target_m": [0.0, 0.0, 0.1], "radius_m": 1.0, "elevations_deg": [20, 45, 20, 45, 20, 75],
                          "azimuths_deg": [0, 60, 120, 180, 240, 300], "fov_deg": 40})

@@ -5,10 +5,10 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from intphys.data.dataset import DatasetIndex
-from intphys.data.episode import read_episode
-from intphys.perception.rays import project
 from intphys.perception.stage import build_datamodule
+from intphys.shared.cameras import project
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import read_episode
 
 
 def test_batches_have_the_documented_shapes(pour):

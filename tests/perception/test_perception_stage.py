@@ -8,11 +8,17 @@ import torch
 from omegaconf import open_dict
 
 from intphys.cli import run
-from intphys.data.dataset import DatasetIndex, MissingStageOutput
-from intphys.data.points_io import read_point_clouds
-from intphys.data.synthetic import write_synthetic_dataset
-from intphys.perception.stage import (build_datamodule, build_module, load_trained, perception_dir,
-                                      perception_key, points_dir, points_key)
+from intphys.generate.synthetic import write_synthetic_dataset
+from intphys.perception.stage import (
+    build_datamodule,
+    build_module,
+    load_trained,
+    perception_dir,
+    perception_key,
+)
+from intphys.points.stage import points_dir, points_key
+from intphys.shared.dataset import DatasetIndex, MissingStageOutput
+from intphys.shared.points_io import read_point_clouds
 
 
 def val_loss(module, dm) -> float:

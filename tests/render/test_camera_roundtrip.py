@@ -3,11 +3,20 @@ on pixels whose mask is their class (for particles the depth map says are visibl
 
 import numpy as np
 import pytest
+import torch
 
-from intphys.data.dataset import DatasetIndex
-from intphys.data.episode import read_episode
-from intphys.render.cameras import intrinsics, look_at, project
-from intphys.sim.generate import generate_dataset
+from intphys.generate.episodes import generate_dataset
+from intphys.shared.cameras import intrinsics, look_at
+from intphys.shared.cameras import project as project_batched
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import read_episode
+
+
+def project(points: np.ndarray, K: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One view, numpy in and out: uv (N, 2), z (N,) via the batched torch projection."""
+    t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float64)
+    uv, z = project_batched(t(points)[None], t(K)[None, None], t(E)[None, None])
+    return uv[0, 0].numpy(), z[0, 0].numpy()
 
 
 def test_look_at_puts_the_target_on_the_optical_axis():

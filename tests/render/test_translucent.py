@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from intphys.render.cameras import intrinsics, look_at
-from intphys.render.raycast import MultiViewRenderer, boxes_mesh, spheres_mesh
+from intphys.generate.raycast import MultiViewRenderer, boxes_mesh, spheres_mesh
+from intphys.shared.cameras import intrinsics, look_at
 
 CLASSES = ["background", "fluid", "container"]
 
@@ -51,9 +51,9 @@ def test_bad_opacity_is_a_clear_error(opacity, match):
 
 
 def test_generated_episodes_show_the_liquid_through_the_containers(make_cfg):
-    from intphys.data.dataset import DatasetIndex, dataset_root
-    from intphys.data.episode import read_episode
-    from intphys.sim.generate import generate_dataset
+    from intphys.generate.episodes import generate_dataset
+    from intphys.shared.dataset import DatasetIndex, dataset_root
+    from intphys.shared.episode import read_episode
 
     fluid_pixels, roots = {}, set()
     for opacity in (0.4, 1.0):

@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from intphys.data.dataset import DatasetIndex, MissingStageOutput, dataset_root
-from intphys.data.episode import CorruptEpisodeError, read_episode
-from intphys.sim.generate import generate_dataset
+from intphys.generate.episodes import generate_dataset
+from intphys.shared.dataset import DatasetIndex, MissingStageOutput, dataset_root
+from intphys.shared.episode import CorruptEpisodeError, read_episode
 
 
 @pytest.fixture

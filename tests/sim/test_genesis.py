@@ -7,15 +7,15 @@ is generated once per module and shared by the tests.
 
 import numpy as np
 import pytest
+from conftest import compose_cfg
 from omegaconf import open_dict
 
-from conftest import compose_cfg
-from intphys.data.dataset import DatasetIndex
-from intphys.data.episode import read_episode
-from intphys.sim.engine import GenesisSetting
-from intphys.sim.generate import container_walls, generate_dataset
-from intphys.sim.scenes import build_setting, sample_episode
-from intphys.sim.stability import check_episode
+from intphys.generate.engine import GenesisSetting
+from intphys.generate.episodes import container_walls, generate_dataset
+from intphys.generate.scenes import build_setting, sample_episode
+from intphys.generate.stability import check_episode
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import read_episode
 
 SCENES = ["fluid_pour", "fluid_cube_shake", "granular_push"]
 

@@ -2,10 +2,16 @@
 
 import numpy as np
 import pytest
-
 from conftest import compose_cfg
-from intphys.sim.actions import pour_actions, push_actions, shake_actions
-from intphys.sim.geometry import open_container_boxes, quat_to_matrix, quat_y, sample_box_surfaces, transform
+
+from intphys.generate.actions import pour_actions, push_actions, shake_actions
+from intphys.generate.geometry import (
+    open_container_boxes,
+    quat_to_matrix,
+    quat_y,
+    sample_box_surfaces,
+    transform,
+)
 
 
 def test_box_surface_samples_lie_on_a_face():

@@ -3,8 +3,8 @@
 import numpy as np
 from omegaconf import OmegaConf
 
-from intphys.sim.geometry import open_container_boxes
-from intphys.sim.stability import check_episode
+from intphys.generate.geometry import open_container_boxes
+from intphys.generate.stability import check_episode
 
 LIMITS = OmegaConf.create(dict(max_speed_m_s=8.0, wall_tolerance=0.02, escape_tolerance=0.02, leak_tolerance=0.03))
 BOUNDS = np.array([[-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]])

@@ -1,0 +1,386 @@
+"""Rollout windows of point clouds for the dynamics stage (``PointCloudDataModule``).
+
+Glossary: T frames of an episode, K_t free points at frame t (varies; no correspondence
+between frames for inferred clouds), S actuated-shape points (all shapes concatenated,
+thinned once per episode so indices keep their correspondence), n_s history length,
+H rollout horizon, A action size, B samples per batch.
+
+A sample predicts frames t0+1 .. t0+H from a start frame s (s = t0, or s = 0 with
+``burn_in``: W = t0 - s warm-up steps) and holds:
+
+    pos    (K_s, 3)       the free points at s (inferred cloud, or simulator particles)
+    kind   (K_s,)         material index of each point (scene materials, in order)
+    hist   (K_s, n_s, 3)  observed velocities (m/frame) — only with correspondence
+    warmup                W: steps from s to t0 that the model rolls out without a loss
+    targets               H pairs (pos (K, 3), kind (K,)) for frames t0+1 .. t0+H
+    shape_seq (n_s+W+H, S, 3) shape points at frames s+1-n_s .. t0+H (frame 0 repeated
+                          before the episode starts: shapes are at rest there)
+    actions (H, A)        actions at frames t0 .. t0+H-1
+    origin                "episode <name> frames <t0>-<t0+H>" (quoted in NaN reports)
+
+Why burn-in: an evaluation rollout starts at frame 0, where the matter is at rest and
+zero free-point history is the truth; inferred clouds have no correspondence, so a
+window starting mid-pour from zero history would teach the model to start a falling
+stream from rest. With ``burn_in`` the model reaches t0 on its own predictions from
+frame 0 (no gradient), exactly as at test time, and learns from there. Batches then
+hold windows with the same t0 (``SameStartBatches``) so their warm-up runs as one batch.
+
+Batches are *packed*: point tensors of the B samples are concatenated with a ``batch``
+vector (sample index per point), no padding. ``source="particles"`` serves the
+simulator's particles instead (a fixed subset per episode, with correspondence) for the
+ground-truth-particle baseline. Clouds are checked for NaN/Inf on load; a bad frame
+raises ``CorruptEpisodeError`` naming the file and the frame.
+"""
+
+from __future__ import annotations
+
+import logging
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import CorruptEpisodeError, read_episode
+from intphys.shared.materials import class_materials
+from intphys.shared.points_io import read_point_clouds
+from intphys.shared.pointsets import voxel_subsample
+
+log = logging.getLogger(__name__)
+SOURCES = ("inferred", "particles")
+
+
+@dataclass
+class EpisodeClouds:
+    """One episode in memory. frames: T pairs (pos (K_t, 3) float32, kind (K_t,) int64);
+    shapes (T, S, 3) float32; actions (T, A); with ``correspondence`` every frame lists
+    the same points in the same order."""
+
+    name: str
+    frames: list[tuple[np.ndarray, np.ndarray]]
+    shapes: np.ndarray
+    actions: np.ndarray
+    correspondence: bool
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.frames)
+
+
+def _check_finite(arr: np.ndarray, path: Path, what: str) -> None:
+    if not np.isfinite(arr).all():
+        bad = np.unique(np.nonzero(~np.isfinite(arr.reshape(arr.shape[0], -1)))[0])
+        raise CorruptEpisodeError(f"{path}: non-finite {what} at frame(s) {bad[:10].tolist()}")
+
+
+def particle_subset(class_id: np.ndarray, classes: Sequence[str], materials: Sequence[str],
+                    max_particles: int | None, seed: int, episode: str) -> np.ndarray:
+    """Indices (sorted) of the simulator particles the ground-truth-particle baseline uses.
+
+    class_id (P,) dataset class of each particle. Keeps the particles of the scene's free
+    materials, at most ``max_particles`` of them drawn at random with a generator seeded
+    by ``seed`` and the episode's name, so training and evaluation pick the same subset
+    of an episode whatever split or order they read it in.
+    """
+    kind_of_class = np.full(256, -1, dtype=np.int64)
+    kind_of_class[:len(classes)] = class_materials(classes, materials)
+    idx = np.nonzero(kind_of_class[np.asarray(class_id, dtype=np.int64)] >= 0)[0]
+    if max_particles is not None and len(idx) > max_particles:
+        rng = np.random.default_rng([int(seed), zlib.crc32(episode.encode())])
+        idx = np.sort(rng.choice(idx, size=int(max_particles), replace=False))
+    return idx
+
+
+def observed_history(frames: Sequence[np.ndarray], t0: int, n_history: int) -> np.ndarray:
+    """Observed velocities (K, n_s, 3) (metres/frame, oldest first) of corresponding points
+    at frame t0: v_k = x_k - x_{k-1} for k = t0+1-n_s .. t0. Frames before the episode
+    repeat frame 0 (the matter settled before frame 0, so it starts at rest)."""
+    past = np.stack([frames[t] for t in np.clip(np.arange(t0 - n_history, t0 + 1), 0, None)])
+    return np.diff(past, axis=0).transpose(1, 0, 2).copy()
+
+
+def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: Sequence[str],
+                        materials: Sequence[str], shape_names: Sequence[str], shape_spacing: float,
+                        source: str = "inferred", max_particles: int | None = None, seed: int = 0,
+                        frame_stride: int = 1) -> EpisodeClouds:
+    """Read the free points and the thinned shape points of one episode; with
+    ``frame_stride`` s every s-th frame (frames 0, s, 2s, ...: one model step each)."""
+    if source not in SOURCES:
+        raise ValueError(f"source={source!r}; allowed: {' | '.join(SOURCES)}")
+    ep = read_episode(episode_path, images=False, frame_stride=frame_stride)
+    # Lookup over every uint8 class id; ids beyond the class list are not free matter.
+    kind_of_class = np.full(256, -1, dtype=np.int64)
+    kind_of_class[:len(classes)] = class_materials(classes, materials)
+    shapes = []
+    for name in shape_names:
+        pts = ep.shapes[name]["points"].astype(np.float32)
+        _check_finite(pts, episode_path, f"points of shape {name!r}")
+        shapes.append(pts[:, voxel_subsample(pts[0], shape_spacing)])
+    T = ep.n_frames
+    shape_seq = np.concatenate(shapes, axis=1) if shapes else np.zeros((T, 0, 3), np.float32)
+    if source == "inferred":
+        clouds, _ = read_point_clouds(points_path)
+        n_frames = int(ep.attrs.get("file_n_frames", T))
+        if len(clouds) != n_frames:
+            raise CorruptEpisodeError(f"{points_path}: {len(clouds)} frames, episode {episode_path} has {n_frames}")
+        clouds = clouds[::frame_stride]
+        frames = []
+        for t, (p, c) in enumerate(clouds):
+            if not np.isfinite(p).all():
+                raise CorruptEpisodeError(f"{points_path}: non-finite points at frame {t}")
+            k = kind_of_class[c.astype(np.int64)]
+            keep = k >= 0   # shape classes are dropped: their points come from the episode
+            frames.append((p[keep].astype(np.float32), k[keep].astype(np.int64)))
+        empty = [t for t, (p, _) in enumerate(frames) if len(p) == 0]
+        if empty:
+            # No free-material point was read out there: windows starting at these
+            # frames are skipped; as targets they add no Chamfer term (losses.py).
+            log.warning("episode %s: no free-material points in the inferred cloud at frame(s) %s (of %d) in %s",
+                        Path(episode_path).stem, empty[:20] + (["..."] if len(empty) > 20 else []), T, points_path)
+        correspondence = False
+    else:
+        pos = ep.positions.astype(np.float32)
+        _check_finite(pos, episode_path, "particle positions")
+        k = kind_of_class[ep.class_id.astype(np.int64)]
+        idx = particle_subset(ep.class_id, classes, materials, max_particles, seed, Path(episode_path).stem)
+        frames = [(pos[t, idx], k[idx].astype(np.int64)) for t in range(T)]
+        correspondence = True
+    return EpisodeClouds(name=Path(episode_path).stem, frames=frames, shapes=shape_seq,
+                         actions=ep.actions.astype(np.float32), correspondence=correspondence)
+
+
+class RolloutWindows(Dataset):
+    """Samples (episode, t0) for t0 = 0, stride, ... while t0 + H < T; with ``burn_in``
+    every sample starts at frame 0 (module docstring)."""
+
+    def __init__(self, episodes: Sequence[EpisodeClouds], n_history: int, horizon: int, start_stride: int = 1,
+                 burn_in: bool = False):
+        self.episodes = list(episodes)
+        self.n_history, self.horizon = int(n_history), int(horizon)
+        self.burn_in = bool(burn_in)
+        # A window whose start cloud is empty has nothing to predict.
+        self.items = [(e, t0) for e, ep in enumerate(self.episodes)
+                      for t0 in range(0, ep.n_frames - self.horizon, max(1, int(start_stride)))
+                      if len(ep.frames[self.start_frame(t0)][0])]
+
+    def start_frame(self, t0: int) -> int:
+        return 0 if self.burn_in else t0
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, i: int) -> dict:
+        e, t0 = self.items[i]
+        ep = self.episodes[e]
+        H, n_s = self.horizon, self.n_history
+        start = self.start_frame(t0)
+        pos, kind = ep.frames[start]
+        frames = np.clip(np.arange(start + 1 - n_s, t0 + H + 1), 0, None)
+        hist = None
+        if ep.correspondence:
+            hist = torch.from_numpy(observed_history([f[0] for f in ep.frames], start, n_s))   # (K, n_s, 3)
+        return {
+            "pos": torch.from_numpy(pos),
+            "kind": torch.from_numpy(kind),
+            "hist": hist,
+            "warmup": t0 - start,
+            "targets": [(torch.from_numpy(ep.frames[t0 + k][0]), torch.from_numpy(ep.frames[t0 + k][1]))
+                        for k in range(1, H + 1)],
+            "shape_seq": torch.from_numpy(ep.shapes[frames]),
+            "actions": torch.from_numpy(ep.actions[t0:t0 + H]),
+            "correspondence": ep.correspondence,
+            "origin": f"episode {ep.name} frames {t0}-{t0 + H}",
+        }
+
+
+def _pack(tensors: Sequence[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Concatenate per-sample tensors (K_b, ...) -> (sum K_b, ...) and the sample index vector."""
+    batch = torch.cat([torch.full((len(t),), b, dtype=torch.long) for b, t in enumerate(tensors)])
+    return torch.cat(list(tensors)), batch
+
+
+def collate_rollouts(items: Sequence[dict]) -> dict:
+    """Pack samples into one batch (module docstring). All samples share n_s and H."""
+    pos, batch = _pack([it["pos"] for it in items])
+    kind, _ = _pack([it["kind"] for it in items])
+    shape_seq = torch.cat([it["shape_seq"] for it in items], dim=1)
+    shape_batch = torch.cat([torch.full((it["shape_seq"].shape[1],), b, dtype=torch.long)
+                             for b, it in enumerate(items)])
+    targets = []
+    for k in range(len(items[0]["targets"])):
+        tp, tb = _pack([it["targets"][k][0] for it in items])
+        tk, _ = _pack([it["targets"][k][1] for it in items])
+        targets.append({"pos": tp, "kind": tk, "batch": tb})
+    corr = all(it["correspondence"] for it in items)
+    warmups = {it["warmup"] for it in items}
+    if len(warmups) != 1:
+        raise ValueError(f"a batch mixes warm-up lengths {sorted(warmups)}; batch burn-in windows with "
+                         f"SameStartBatches")
+    return {
+        "warmup": warmups.pop(),
+        "pos": pos, "kind": kind, "batch": batch,
+        "hist": torch.cat([it["hist"] for it in items]) if corr else None,
+        "shape_seq": shape_seq, "shape_batch": shape_batch,
+        "targets": targets, "n_samples": len(items), "correspondence": corr,
+        "actions": [it["actions"] for it in items],
+        "origins": [it["origin"] for it in items],
+    }
+
+
+class SameStartBatches(Sampler):
+    """Batches of window indices that share their t0 (so burn-in warm-ups run batched).
+
+    Each epoch shuffles the windows of every t0 (seeded, a new order per epoch), cuts them
+    into batches of ``batch_size`` and shuffles the batches; without ``shuffle`` the order
+    is fixed (validation).
+    """
+
+    def __init__(self, windows: RolloutWindows, batch_size: int, shuffle: bool, seed: int = 0):
+        self.groups: dict[int, list[int]] = {}
+        for i, (_, t0) in enumerate(windows.items):
+            self.groups.setdefault(t0, []).append(i)
+        self.batch_size, self.shuffle, self.seed, self.epoch = int(batch_size), bool(shuffle), int(seed), 0
+
+    def _batches(self) -> list[list[int]]:
+        rng = np.random.default_rng([self.seed, self.epoch])
+        out = []
+        for t0 in sorted(self.groups):
+            idx = list(self.groups[t0])
+            if self.shuffle:
+                rng.shuffle(idx)
+            out += [idx[k:k + self.batch_size] for k in range(0, len(idx), self.batch_size)]
+        if self.shuffle:
+            out = [out[k] for k in rng.permutation(len(out))]
+        return out
+
+    def __iter__(self):
+        batches = self._batches()
+        self.epoch += 1
+        return iter(batches)
+
+    def __len__(self) -> int:
+        return sum(-(-len(g) // self.batch_size) for g in self.groups.values())
+
+
+def velocity_scale(episodes: Sequence[EpisodeClouds], floor: float) -> float:
+    """RMS per-frame displacement (m/frame) of the moving shape points of ``episodes``.
+
+    The shapes are the only matter with known velocities in inferred data; static
+    shapes are left out so they do not dilute the scale. ``floor`` guards scenes where
+    nothing moves.
+    """
+    sq, n = 0.0, 0
+    for ep in episodes:
+        d = np.diff(ep.shapes.astype(np.float64), axis=0)            # (T-1, S, 3)
+        if d.size == 0:
+            continue
+        moving = np.abs(d).max(axis=(0, 2)) > 0                        # (S,)
+        if moving.any():
+            dm = d[:, moving]
+            sq += float((dm ** 2).sum())
+            n += dm.shape[0] * dm.shape[1]
+    return max(float(np.sqrt(sq / n)) if n else 0.0, floor)
+
+
+class PointCloudDataModule(L.LightningDataModule):
+    """Serves rollout windows of the train / val / test splits.
+
+    Args:
+        index: the dataset. points_dir: folder of inferred clouds (``<episode>.h5``);
+        unused for ``source="particles"``. classes/materials: dataset classes and the
+        scene's free materials. n_history, horizon: n_s and H of training samples;
+        val_horizon: H of validation samples (default ``horizon``). start_stride:
+        spacing of start frames t0 (thins an epoch). shape_spacing: voxel thinning of
+        shape points, metres. max_particles: cap on particles for ``source="particles"``.
+        burn_in: every window starts at frame 0 and warms up to its t0 without a loss
+        (module docstring); validation windows too, so the validation loss measures the
+        rollouts the evaluation makes. frame_stride: s, the frames one model step spans
+        (episodes keep frames 0, s, 2s, ...; horizons count model steps).
+    When the dataset has no validation episodes the training episodes validate (logged).
+    """
+
+    def __init__(self, index: DatasetIndex, points_dir: Path | None, classes: Sequence[str],
+                 materials: Sequence[str], n_history: int, horizon: int, batch_size: int,
+                 shape_spacing: float, source: str = "inferred", val_horizon: int | None = None,
+                 start_stride: int = 1, max_particles: int | None = None, num_workers: int = 0, seed: int = 0,
+                 burn_in: bool = False, frame_stride: int = 1):
+        super().__init__()
+        if source not in SOURCES:
+            raise ValueError(f"source={source!r}; allowed: {' | '.join(SOURCES)}")
+        self.index, self.points_dir = index, (Path(points_dir) if points_dir else None)
+        self.classes, self.materials = list(classes), list(materials)
+        self.n_history, self.horizon = int(n_history), int(horizon)
+        self.val_horizon = int(val_horizon or horizon)
+        self.batch_size, self.start_stride = int(batch_size), int(start_stride)
+        self.shape_spacing, self.source = float(shape_spacing), source
+        self.max_particles, self.num_workers, self.seed = max_particles, int(num_workers), int(seed)
+        self.burn_in, self.frame_stride = bool(burn_in), int(frame_stride)
+        self._cache: dict[str, list[EpisodeClouds]] = {}
+
+    def episodes(self, split: str) -> list[EpisodeClouds]:
+        """The split's episodes, loaded once."""
+        if split not in self._cache:
+            out = []
+            for path in self.index.episode_paths(split):
+                pts = self.points_dir / f"{path.stem}.h5" if self.points_dir else None
+                if pts is not None and not pts.exists():
+                    raise CorruptEpisodeError(f"inferred point clouds missing for episode {path.stem}: {pts}")
+                out.append(load_episode_clouds(path, pts, self.classes, self.materials, self.index.shapes,
+                                               self.shape_spacing, self.source, self.max_particles,
+                                               self.seed, self.frame_stride))
+            self._cache[split] = out
+        return self._cache[split]
+
+    def val_episodes(self) -> list[EpisodeClouds]:
+        val = self.episodes("val")
+        if not val:
+            log.warning("dataset has no validation episodes: validating on the training episodes")
+            return self.episodes("train")
+        return val
+
+    def setup(self, stage: str | None = None) -> None:
+        self.episodes("train")
+        if not self.episodes("train"):
+            raise CorruptEpisodeError(f"dataset {self.index.root} has no training episodes")
+
+    def _windows(self, episodes, horizon: int) -> RolloutWindows:
+        """The episodes' rollout windows; a clear error when there are none."""
+        ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride, self.burn_in)
+        if len(ds) == 0:
+            frames = [e.n_frames for e in episodes]
+            what = f"no {horizon}-step rollout windows with points at their start (frames: {frames}; " \
+                   f"points per episode: {[sum(len(p) for p, _ in e.frames) for e in episodes]}): "
+            if all(n <= horizon for n in frames):
+                raise CorruptEpisodeError(what + f"the episodes are too short for dynamics.data.horizon={horizon}")
+            if self.source == "inferred":
+                raise CorruptEpisodeError(what + "the inferred clouds hold no free-material points — train "
+                                          "perception longer or lower perception.readout.threshold, then rerun "
+                                          "stage=points")
+            raise CorruptEpisodeError(what + "the episodes hold no particles of the scene's materials")
+        return ds
+
+    def _loader(self, ds: RolloutWindows, shuffle: bool) -> DataLoader:
+        if ds.burn_in:
+            return DataLoader(ds, batch_sampler=SameStartBatches(ds, self.batch_size, shuffle, self.seed),
+                              collate_fn=collate_rollouts, num_workers=self.num_workers)
+        g = torch.Generator().manual_seed(self.seed)
+        return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate_rollouts,
+                          num_workers=self.num_workers, generator=g if shuffle else None)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader(self._windows(self.episodes("train"), self.horizon), shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        ds = RolloutWindows(self.val_episodes(), self.n_history, self.val_horizon, self.start_stride, self.burn_in)
+        if not len(ds):
+            log.warning("no validation windows with points: validating on the training episodes")
+            ds = self._windows(self.episodes("train"), self.val_horizon)
+        return self._loader(ds, shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader(self._windows(self.episodes("test"), self.val_horizon), shuffle=False)

@@ -1,0 +1,250 @@
+"""Start-up validation of the composed config and the sizes derived from it.
+
+Every check raises ``ConfigError`` naming the key and what is allowed, before any
+stage does work. Derived lengths (delta, d_min, grid extent) come from the paper's
+numbers in the scenario file and the scene's ``unit_m`` — never written twice.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from omegaconf import DictConfig
+
+from intphys.shared.stages import STAGE_CHOICES
+
+DEVICES = ("cpu", "cuda", "auto")
+MATERIALS = ("fluid", "rigid", "granular")
+SPLITS = ("interpolate", "extrapolate")
+DATASET_SPLITS = ("train", "val", "test", "extrapolate")
+STIFF_CASES = ("long_horizon", "fast_actions", "dense_cloud", "sparse_cloud")
+EXTENT_UNITS = ("cm", "paper")
+
+
+class ConfigError(ValueError):
+    """An invalid configuration value; the message names the key and the allowed values."""
+
+
+def _require(ok: bool, key: str, value, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"invalid config: {key}={value!r}; allowed: {allowed}")
+
+
+def _positive_int(cfg: DictConfig, key: str, minimum: int = 1) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, _path(cfg, key), value,
+             f"an integer >= {minimum}")
+
+
+def _positive_float(cfg: DictConfig, key: str) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+             and math.isfinite(value), _path(cfg, key), value, "a finite number > 0")
+
+
+def _path(node: DictConfig, key: str) -> str:
+    """Full dotted name of ``key`` under ``node`` (e.g. 'scale.frames')."""
+    parent = node._get_full_key(None) if hasattr(node, "_get_full_key") else ""
+    return f"{parent}.{key}" if parent else key
+
+
+def _get(cfg: DictConfig, dotted: str):
+    node = cfg
+    for part in dotted.split("."):
+        if not isinstance(node, DictConfig) or part not in node:
+            raise ConfigError(f"invalid config: missing key {_path(cfg, dotted)!r}")
+        node = node[part]
+    return node
+
+
+def _one_of(cfg: DictConfig, key: str, allowed: Sequence[str]) -> None:
+    value = _get(cfg, key)
+    _require(value in allowed, _path(cfg, key), value, " | ".join(map(str, allowed)))
+
+
+def validate(cfg: DictConfig) -> None:
+    """Check the whole composed config; raise ``ConfigError`` on the first bad value."""
+    _one_of(cfg, "stage", STAGE_CHOICES)
+    _one_of(cfg, "device", DEVICES)
+    _positive_int(cfg, "seed", minimum=0)
+    validate_scale(cfg.scale)
+    validate_scenario(cfg.scenario)
+    validate_generate(cfg.generate)
+    validate_eval(cfg.eval)
+    validate_dynamics(cfg.dynamics)
+    validate_dynamics_steps(cfg.dynamics, cfg.scale)
+
+
+def validate_dynamics_steps(d: DictConfig, scale: DictConfig) -> None:
+    """The rollout windows fit in an episode of ``scale.frames`` frames taken every
+    ``dynamics.frame_stride``-th frame."""
+    steps = -(-int(scale.frames) // int(d.frame_stride)) - 1
+    for key in ("horizon", "val_horizon"):
+        value = _get(d.data, key)
+        if value is not None:
+            _require(value <= steps, _path(d.data, key), value,
+                     f"an integer <= {steps} (model steps in {scale.frames} frames at "
+                     f"dynamics.frame_stride={d.frame_stride})")
+
+
+def _optional_positive_int(cfg: DictConfig, key: str) -> None:
+    if _get(cfg, key) is not None:
+        _positive_int(cfg, key)
+
+
+def _bool(cfg: DictConfig, key: str) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, bool), _path(cfg, key), value, "true | false")
+
+
+def _subset(cfg: DictConfig, key: str, allowed: Sequence[str]) -> None:
+    value = list(_get(cfg, key))
+    _require(all(v in allowed for v in value), _path(cfg, key), value, f"a list drawn from {list(allowed)}")
+
+
+def validate_eval(ev: DictConfig) -> None:
+    _subset(ev, "splits", DATASET_SPLITS)
+    _subset(ev, "stiff_cases", STIFF_CASES)
+    _optional_positive_int(ev, "horizon")
+    _optional_positive_int(ev, "max_episodes")
+    _positive_int(ev, "emd_points")
+    _bool(ev, "videos")
+    _bool(ev, "bf16_rollouts")
+    _bool(ev, "save_rollouts")
+    tol = _get(ev, "tie_tolerance")
+    _require(isinstance(tol, (int, float)) and not isinstance(tol, bool) and 0 <= tol < 1,
+             "eval.tie_tolerance", tol, "a relative tolerance in [0, 1)")
+
+
+def _non_negative_float(cfg: DictConfig, key: str) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0
+             and math.isfinite(value), _path(cfg, key), value, "a finite number >= 0")
+
+
+def validate_dynamics(d: DictConfig) -> None:
+    """The dynamics keys the training recipe reads (docs/dynamics.md)."""
+    _positive_int(d, "n_history")
+    _positive_int(d, "frame_stride")
+    _bool(d, "gravity_prior")
+    _positive_int(d.network, "hidden")
+    _positive_int(d.network, "steps")
+    _one_of(d.data, "source", ("inferred", "particles"))
+    _bool(d.data, "burn_in")
+    _bool(d.data, "observed_history")
+    _non_negative_float(d.data, "input_noise_m")
+    _positive_int(d.data, "horizon")
+    _positive_int(d.data, "batch_size")
+    factor = _get(d.loss, "d_min_factor")
+    if factor is not None:
+        _positive_float(d.loss, "d_min_factor")
+
+
+ENGINES = ("genesis", "analytic")
+
+
+def validate_generate(g: DictConfig) -> None:
+    _one_of(g, "engine", ENGINES)
+    _positive_int(g, "settle_frames", minimum=0)
+    _positive_int(g, "max_retries", minimum=0)
+    _positive_float(g, "speed_factor")
+    _positive_float(g, "substep_multiplier")
+    _require(0 < g.train_fraction <= 1, "generate.train_fraction", g.train_fraction, "a number in (0, 1]")
+    _require(0 <= g.val_fraction < 1, "generate.val_fraction", g.val_fraction, "a number in [0, 1)")
+    for k in ("max_speed_m_s", "wall_tolerance", "escape_tolerance", "leak_tolerance"):
+        _positive_float(g.checks, k)
+
+
+def validate_scale(scale: DictConfig) -> None:
+    for key in ("trajectories_per_setting", "frames", "views", "resolution", "shape_points"):
+        _positive_int(scale, key)
+    _require(scale.frames >= 3, "scale.frames", scale.frames, "an integer >= 3 (velocities need history)")
+    for key in ("particle_count_factor", "substep_factor", "grid_resolution_factor", "fps_ratio_factor"):
+        _positive_float(scale, key)
+    _require(scale.particle_count_factor <= 1.0, "scale.particle_count_factor", scale.particle_count_factor,
+             "a number in (0, 1]")
+
+
+def validate_scenario(sc: DictConfig) -> None:
+    _positive_float(sc, "unit_m")
+    for m in sc.materials:
+        _require(m in MATERIALS, "scenario.materials", list(sc.materials), f"a list drawn from {list(MATERIALS)}")
+    _require(len(sc.materials) > 0, "scenario.materials", list(sc.materials), "at least one material")
+    _require(list(sc.classes)[:1] == ["background"], "scenario.classes", list(sc.classes),
+             "a list starting with 'background'")
+    _require("rigid" in sc.materials or not sc.cubes, "scenario.cubes", sc.cubes,
+             "false unless 'rigid' is among scenario.materials")
+    _positive_float(sc, "frame_dt")
+    _positive_float(sc, "delta")
+    _positive_float(sc, "d_min")
+    _require(0 < sc.fps_ratio <= 1, "scenario.fps_ratio", sc.fps_ratio, "a number in (0, 1]")
+    _positive_int(sc.grid, "resolution", minimum=2)
+    _positive_float(sc.grid, "extent")
+    _one_of(sc.grid, "extent_unit", EXTENT_UNITS)
+    _require(len(sc.settings) > 0, "scenario.settings", dict(sc.settings), "at least one setting")
+    n_interp = 0
+    for name, s in sc.settings.items():
+        _one_of(s, "split", SPLITS)
+        n_interp += s.split == "interpolate"
+        for count_key in ("water", "grains", "cubes"):
+            if count_key in s:
+                _require(isinstance(s[count_key], int) and s[count_key] >= (0 if count_key == "cubes" else 1),
+                         f"scenario.settings.{name}.{count_key}", s[count_key], "a positive integer")
+    _require(n_interp > 0, "scenario.settings", list(sc.settings), "at least one interpolate setting")
+    for name, a in ((sc.get("render") or {}).get("opacity") or {}).items():
+        _require(name in list(sc.classes)[1:], f"scenario.render.opacity.{name}", a,
+                 f"a key drawn from the scene's classes {list(sc.classes)[1:]}")
+        _require(isinstance(a, (int, float)) and not isinstance(a, bool) and 0 < a <= 1,
+                 f"scenario.render.opacity.{name}", a,
+                 "a number in (0, 1] (1 = opaque)")
+    cams = sc.cameras
+    _require(len(cams.elevations_deg) == len(cams.azimuths_deg), "scenario.cameras.azimuths_deg",
+             list(cams.azimuths_deg), "as many entries as scenario.cameras.elevations_deg")
+    _require(0 < cams.fov_deg < 180, "scenario.cameras.fov_deg", cams.fov_deg, "a number in (0, 180)")
+
+
+# ---- derived lengths -------------------------------------------------------------------
+
+def paper_to_m(sc: DictConfig, value: float) -> float:
+    """A length in the paper's scene units (Table 2, delta, d_min) in metres."""
+    return float(value) * float(sc.unit_m)
+
+
+def delta_m(sc: DictConfig) -> float:
+    """Neighbour radius of the dynamics graph, metres."""
+    return paper_to_m(sc, sc.delta)
+
+
+def d_min_m(sc: DictConfig) -> float:
+    """Spacing-loss threshold, metres."""
+    return paper_to_m(sc, sc.d_min)
+
+
+def grid_extent_m(sc: DictConfig) -> float:
+    """Edge of the point read-out cube, metres (paper cm are real cm; else paper units)."""
+    g = sc.grid
+    return float(g.extent) * 0.01 if g.extent_unit == "cm" else paper_to_m(sc, g.extent)
+
+
+def grid_resolution(sc: DictConfig, scale: DictConfig) -> int:
+    """Grid points per edge at this scale (the paper's resolution x the scale's factor)."""
+    return max(4, int(round(sc.grid.resolution * scale.grid_resolution_factor)))
+
+
+def grid_voxel_m(sc: DictConfig, scale: DictConfig) -> float:
+    """Cell edge of the read-out grid, metres (its extent over its resolution)."""
+    return grid_extent_m(sc) / grid_resolution(sc, scale)
+
+
+def fps_ratio(sc: DictConfig, scale: DictConfig) -> float:
+    """Share of the read-out points farthest point sampling keeps: the scene's (paper)
+    ratio x the scale's ``fps_ratio_factor``, at most 1. A coarser grid has fewer
+    occupied cells, so a coarse scale keeps a larger share to reach graphs of a few
+    hundred nodes (docs/dynamics.md)."""
+    return min(1.0, float(sc.fps_ratio) * float(scale.get("fps_ratio_factor", 1.0)))
+
+
+def n_views(scale: DictConfig, sc: DictConfig) -> int:
+    """Views rendered: the scale's count, capped by the cameras the scenario defines."""
+    return min(int(scale.views), len(sc.cameras.elevations_deg))

@@ -1,0 +1,105 @@
+"""A generated dataset on disk: its folder, its metadata and its splits.
+
+Layout under ``<cache_dir>/datasets/<scenario>/<scale>-<key>/``::
+
+    episodes/<setting>_<index>.h5     one trajectory each (intphys.shared.episode)
+    dataset.json                      splits, bounds, normalisation statistics, summary
+    points/<perception key>/...       inferred point clouds (intphys.shared.points_io)
+    perception/<key>/, dynamics/<key>/  trained stages (checkpoints)
+
+Splits: ``train``, ``val`` (held out of train, for LR scheduling), ``test``
+(interpolate, 20 %), ``extrapolate`` (test only, never served for training).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from intphys.shared.episode import GENERATOR_VERSION
+from intphys.shared.keys import config_key
+
+SPLIT_NAMES = ("train", "val", "test", "extrapolate")
+TRAINING_SPLITS = ("train", "val")
+
+
+class MissingStageOutput(FileNotFoundError):
+    """A stage's input is absent; the message says which command makes it."""
+
+
+# Scenario entries read only by perception/dynamics/evaluation: changing them must not regenerate data.
+MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities")
+
+
+def generation_key(cfg: DictConfig) -> str:
+    """Key of everything that determines the generated data (not model settings)."""
+    s = cfg.scale
+    scene = {k: v for k, v in cfg.scenario.items() if k not in MODEL_ONLY_SCENARIO_KEYS}
+    gen_scale = {k: s[k] for k in ("trajectories_per_setting", "frames", "views", "resolution",
+                                    "particle_count_factor", "substep_factor", "shape_points")}
+    return config_key(scene, gen_scale, cfg.generate, cfg.seed, GENERATOR_VERSION)
+
+
+def dataset_root(cfg: DictConfig) -> Path:
+    return Path(cfg.paths.cache_dir) / "datasets" / cfg.scenario.name / f"{cfg.scale.name}-{generation_key(cfg)}"
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def make_command(stage: str, cfg: DictConfig) -> str:
+    """The command that makes stage ``stage``'s output for this run (quoted in errors)."""
+    return f"python run.py stage={stage} scenario={cfg.scenario.name} scale={cfg.scale.name}"
+
+
+@dataclass
+class DatasetIndex:
+    """Read-only view of a finished dataset."""
+
+    root: Path
+    meta: dict
+
+    @classmethod
+    def load(cls, root: str | Path, make_cmd: str | None = None) -> "DatasetIndex":
+        root = Path(root)
+        meta_path = root / "dataset.json"
+        if not meta_path.exists():
+            hint = f" Make it with: {make_cmd}" if make_cmd else ""
+            raise MissingStageOutput(f"no finished dataset at {root} (dataset.json missing).{hint}")
+        return cls(root=root, meta=json.loads(meta_path.read_text()))
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> "DatasetIndex":
+        return cls.load(dataset_root(cfg), make_cmd=make_command("generate", cfg))
+
+    @property
+    def classes(self) -> list[str]:
+        """Mask/particle class names; index = class id, 0 = background."""
+        return list(self.meta["classes"])
+
+    @property
+    def materials(self) -> list[str]:
+        """Free materials present (what the dynamics model predicts)."""
+        return list(self.meta["materials"])
+
+    @property
+    def shapes(self) -> list[str]:
+        return list(self.meta["shapes"])
+
+    def episode_names(self, split: str) -> list[str]:
+        if split not in SPLIT_NAMES:
+            raise ValueError(f"split={split!r}; allowed: {' | '.join(SPLIT_NAMES)}")
+        return list(self.meta["splits"][split])
+
+    def episode_paths(self, split: str) -> list[Path]:
+        return [self.root / "episodes" / f"{n}.h5" for n in self.episode_names(split)]
+
+    def stage_dir(self, stage: str, key: str) -> Path:
+        return self.root / stage / key
