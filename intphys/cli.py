@@ -10,18 +10,17 @@ import logging
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
 
+from intphys.shared.compose import CONF_DIR
 from intphys.shared.config import ConfigError, validate
 from intphys.shared.dataset import MissingStageOutput
 from intphys.shared.runtime import keep_freed_memory
 from intphys.shared.stages import PIPELINE, stage_runner
 
 log = logging.getLogger("intphys")
-CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
 
 
 def run_stage(cfg: DictConfig, stage: str) -> dict:

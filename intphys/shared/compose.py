@@ -7,7 +7,7 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, open_dict
 
-CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
+CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")   # the repository's conf/
 
 
 def compose_config(overrides: list[str] | None = None, output_root: str | Path | None = None) -> DictConfig:

@@ -203,7 +203,7 @@ def test_particle_baseline_starts_from_the_training_subset(monkeypatch):
         calls.append((class_id.tolist(), list(classes), list(materials), max_particles, seed, episode))
         return np.array([0, 2])
 
-    # A stand-in records the call: the selection itself is the data module's (tests/data).
+    # A stand-in records the call: the selection itself is the data module's (tests/dynamics/test_data.py).
     monkeypatch.setattr(pc, "particle_subset", subset, raising=False)
     ep = pushed_grains(3)
     cfg = OmegaConf.create({"seed": 7, "dynamics": {"data": {"source": "particles", "max_particles": 2}},
