@@ -6,6 +6,7 @@ defaults:
   - scale: small          # after the model groups: a scale may resize them
   - trainer: default
   - logger: tensorboard
+  - callbacks: default
   - ablation: none
   - baseline: none
   - experiment: null

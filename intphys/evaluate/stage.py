@@ -64,6 +64,7 @@ from intphys.shared.dataset import (
 from intphys.shared.episode import Episode, read_episode
 from intphys.shared.points_io import read_point_clouds
 from intphys.shared.pointsets import fps_indices
+from intphys.shared.training import make_logger
 
 log = logging.getLogger("intphys.evaluate")
 
@@ -537,11 +538,11 @@ def _add_curve(tb, tag: str, values) -> None:
 
 
 def log_tensorboard(cfg, metrics: dict, figures: dict) -> None:
-    if cfg.logger.name != "tensorboard":
+    """Curves, scalars and figures to the configured logger's writer (when it has one)."""
+    logger = make_logger(cfg, "evaluate")
+    tb = getattr(logger, "experiment", None)
+    if not hasattr(tb, "add_scalar"):
         return
-    from lightning.pytorch.loggers import TensorBoardLogger
-
-    tb = TensorBoardLogger(save_dir=str(cfg.logger.save_dir), name="evaluate", version="").experiment
     for m, by in metrics["methods"].items():
         for s, v in by.items():
             for key in ("chamfer", "emd", "chamfer_matched"):

@@ -1,4 +1,6 @@
-"""Lightning Trainer construction shared by the perception and dynamics stages."""
+"""Lightning Trainer, logger and callbacks built from the config (``conf/trainer``,
+``conf/logger``, ``conf/callbacks``), shared by the perception and dynamics stages; the
+NaN/Inf guard."""
 
 from __future__ import annotations
 
@@ -6,8 +8,8 @@ from pathlib import Path
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import Callback, LearningRateMonitor, ModelCheckpoint
-from lightning.pytorch.loggers import TensorBoardLogger
+from hydra.utils import instantiate
+from lightning.pytorch.callbacks import Callback
 from omegaconf import DictConfig
 
 
@@ -42,36 +44,39 @@ def resolve_accelerator(device: str) -> str:
     return "gpu" if device == "cuda" else "cpu"
 
 
+def make_logger(cfg: DictConfig, stage: str):
+    """The configured logger (``conf/logger``) for ``stage``'s events, or None when the
+    logger group builds nothing (``logger=none``) or the run is a ``fast_dev_run``."""
+    if not cfg.logger.get("_target_") or cfg.trainer.get("fast_dev_run"):
+        return None
+    return instantiate(cfg.logger, name=stage)
+
+
+def make_callbacks(cfg: DictConfig, ckpt_dir: Path, monitor: str, with_logger: bool) -> list[Callback]:
+    """The configured callbacks (``conf/callbacks``), the checkpoint writing ``best`` (by
+    ``monitor``) and ``last`` into ``ckpt_dir``; none that needs what the run lacks."""
+    out = []
+    for name, node in (cfg.get("callbacks") or {}).items():
+        if name == "checkpoint":
+            if cfg.trainer.get("fast_dev_run"):
+                continue
+            out.append(instantiate(node, dirpath=str(ckpt_dir), monitor=monitor))
+        elif name == "lr_monitor" and not with_logger:
+            continue
+        else:
+            out.append(instantiate(node))
+    return out
+
+
 def make_trainer(cfg: DictConfig, stage: str, ckpt_dir: Path, max_epochs: int,
                  monitor: str = "val/loss", max_steps: int = -1, extra_callbacks=()) -> L.Trainer:
-    """A Trainer for ``stage`` writing checkpoints to ``ckpt_dir`` and TensorBoard
-    events to ``<logger.save_dir>/<stage>``. ``fast_dev_run`` disables both (Lightning)."""
-    t = cfg.trainer
-    logger = False
-    if cfg.logger.name == "tensorboard" and not t.fast_dev_run:
-        logger = TensorBoardLogger(save_dir=str(cfg.logger.save_dir), name=stage, version="")
-    callbacks = [NonFiniteGuard(), *extra_callbacks]
-    if not t.fast_dev_run:
-        callbacks.append(ModelCheckpoint(dirpath=str(ckpt_dir), filename="best", monitor=monitor,
-                                         mode="min", save_last=True, save_top_k=1))
-        if logger:
-            callbacks.append(LearningRateMonitor(logging_interval="epoch"))
-    return L.Trainer(
-        accelerator=resolve_accelerator(str(t.accelerator)),
-        devices=t.devices,
-        precision=t.precision,
-        max_epochs=max_epochs,
-        max_steps=max_steps,
-        logger=logger,
-        callbacks=callbacks,
-        log_every_n_steps=t.log_every_n_steps,
-        enable_progress_bar=t.enable_progress_bar,
-        enable_model_summary=False,
-        fast_dev_run=t.fast_dev_run,
-        gradient_clip_val=t.gradient_clip_val,
-        deterministic=t.deterministic,
-        default_root_dir=str(ckpt_dir),
-    )
+    """``cfg.trainer`` instantiated for ``stage``: checkpoints in ``ckpt_dir``, events of the
+    configured logger under ``<logger.save_dir>/<stage>``, the configured callbacks plus
+    the stage's own. ``fast_dev_run`` disables checkpoints and logger (Lightning)."""
+    logger = make_logger(cfg, stage)
+    callbacks = [*make_callbacks(cfg, ckpt_dir, monitor, logger is not None), *extra_callbacks]
+    return instantiate(cfg.trainer, max_epochs=max_epochs, max_steps=max_steps, logger=logger or False,
+                       callbacks=callbacks, default_root_dir=str(ckpt_dir), _convert_="all")
 
 
 def resume_checkpoint(ckpt_dir: Path) -> str | None:

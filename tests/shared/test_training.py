@@ -1,0 +1,35 @@
+"""The Trainer, logger and callbacks are built from the config."""
+
+from __future__ import annotations
+
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.loggers import TensorBoardLogger
+
+from intphys.shared.compose import compose_config
+from intphys.shared.training import NonFiniteGuard, make_trainer
+
+
+def test_any_trainer_flag_reaches_the_trainer(tmp_path):
+    cfg = compose_config(["+trainer.limit_train_batches=0.1", "trainer.log_every_n_steps=7"], tmp_path)
+    trainer = make_trainer(cfg, "dynamics", tmp_path / "ckpt", max_epochs=3)
+    assert trainer.limit_train_batches == 0.1 and trainer.log_every_n_steps == 7 and trainer.max_epochs == 3
+
+
+def test_logger_and_callbacks_come_from_their_groups(tmp_path):
+    cfg = compose_config([], tmp_path)
+    trainer = make_trainer(cfg, "perception", tmp_path / "ckpt", max_epochs=1, monitor="val/psnr")
+    assert isinstance(trainer.logger, TensorBoardLogger) and trainer.logger.name == "perception"
+    kinds = {type(c) for c in trainer.callbacks}
+    assert {NonFiniteGuard, ModelCheckpoint, LearningRateMonitor} <= kinds
+    ckpt = next(c for c in trainer.callbacks if isinstance(c, ModelCheckpoint))
+    assert ckpt.monitor == "val/psnr" and ckpt.dirpath == str(tmp_path / "ckpt")
+
+
+def test_no_logger_drops_what_needs_one(tmp_path):
+    cfg = compose_config(["logger=none"], tmp_path)
+    trainer = make_trainer(cfg, "dynamics", tmp_path / "ckpt", max_epochs=1)
+    assert trainer.logger is None
+    assert not any(isinstance(c, LearningRateMonitor) for c in trainer.callbacks)
+    fast = make_trainer(compose_config(["debug=fast"], tmp_path), "dynamics", tmp_path / "c2", max_epochs=1)
+    # Lightning keeps a default (suppressed) checkpoint of its own; ours is not built.
+    assert not any(isinstance(c, ModelCheckpoint) and c.dirpath == str(tmp_path / "c2") for c in fast.callbacks)
