@@ -28,8 +28,21 @@ def run_stage(cfg: DictConfig, stage: str) -> dict:
     return stage_runner(stage)(cfg)
 
 
-def run(cfg: DictConfig) -> dict:
+def validate_all(cfg: DictConfig) -> None:
+    """Every key, before any stage runs: the config (``shared.config.validate``) and the
+    names that only a stage's registry knows (the scene quantities of the evaluation)."""
     validate(cfg)
+    from intphys.evaluate.quantities import QUANTITIES
+
+    names = list(cfg.scenario.get("quantities") or [])
+    unknown = [n for n in names if n not in QUANTITIES]
+    if unknown:
+        raise ConfigError(f"invalid config: scenario.quantities={names!r}; allowed: a list drawn from "
+                          f"{list(QUANTITIES)}")
+
+
+def run(cfg: DictConfig) -> dict:
+    validate_all(cfg)
     stages = PIPELINE if cfg.stage == "all" else (cfg.stage,)
     results = {}
     for stage in stages:

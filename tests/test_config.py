@@ -52,6 +52,24 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.loss.d_min_factor", 0.0, "dynamics.loss.d_min_factor=0.0"),
     ("scale.fps_ratio_factor", 0.0, "scale.fps_ratio_factor=0.0"),
     ("dynamics.frame_stride", 0, "dynamics.frame_stride=0"),
+    ("dynamics.graph.max_neighbours", 0, "dynamics.graph.max_neighbours=0"),
+    ("dynamics.graph.delta_scale", -1.0, "dynamics.graph.delta_scale=-1.0"),
+    ("dynamics.loss.emd_weight", -1.0, "dynamics.loss.emd_weight=-1.0"),
+    ("dynamics.loss.spacing", "on", "dynamics.loss.spacing='on'"),
+    ("dynamics.data.start_stride", 0, "dynamics.data.start_stride=0"),
+    ("dynamics.optimizer.lr", 0.0, "dynamics.optimizer.lr=0.0"),
+    ("dynamics.max_time_s", -5, "dynamics.max_time_s=-5"),
+    ("perception.encoder.backbone", "vgg16", "perception.encoder.backbone='vgg16'"),
+    ("perception.field.width", 0, "perception.field.width=0"),
+    ("perception.field.combine_layer", 99, "perception.field.combine_layer=99"),
+    ("perception.renderer.n_samples", 0, "perception.renderer.n_samples=0"),
+    ("perception.module.hull", "maybe", "perception.module.hull='maybe'"),
+    ("perception.optimizer.lr", -1e-4, "perception.optimizer.lr=-0.0001"),
+    ("perception.data.n_source", 99, "perception.data.n_source=99"),
+    ("perception.data.fg_fraction", 1.5, "perception.data.fg_fraction=1.5"),
+    ("perception.train.max_epochs", 0, "perception.train.max_epochs=0"),
+    ("perception.readout.threshold", 1.0, "perception.readout.threshold=1.0"),
+    ("perception.readout.min_views", 0, "perception.readout.min_views=0"),
     ("dynamics.data.horizon", 1000, "dynamics.data.horizon=1000"),
 ])
 def test_bad_value_names_key_and_allowed(key, value, expect):
@@ -73,6 +91,18 @@ def test_cli_rejects_bad_stage_at_start_up(tmp_path):
     assert "stage='train'" in r.stderr and "generate | perception" in r.stderr
 
 
+def test_cli_rejects_bad_perception_and_dynamics_keys_before_any_stage(tmp_path):
+    # Neither key is read before its stage; both fail at start-up, before generation.
+    for bad, expect in (("perception.data.n_source=40", "perception.data.n_source=40"),
+                        ("dynamics.network.hidden=0", "dynamics.network.hidden=0"),
+                        ("scenario.quantities=[poured_volume]", "scenario.quantities=['poured_volume']")):
+        r = subprocess.run([sys.executable, str(ROOT / "run.py"), bad, f"hydra.run.dir={tmp_path}",
+                            f"paths.cache_dir={tmp_path}/cache"], capture_output=True, text=True, cwd=tmp_path,
+                           timeout=120)
+        assert r.returncode == 2, r.stderr[-500:]
+        assert expect in r.stderr and "allowed" in r.stderr and not (tmp_path / "cache").exists()
+
+
 def test_lengths_use_the_scene_unit():
     pour = compose_cfg(["scenario=fluid_pour"]).scenario
     push = compose_cfg(["scenario=granular_push"]).scenario
@@ -89,3 +119,11 @@ def test_scales_keep_the_extrapolate_setting_largest():
         cfg = compose_cfg([f"scenario={scenario}", "scale=small"])
         counts = {s: build_setting(cfg.scenario, cfg.scale, s).particles.n for s in cfg.scenario.settings}
         assert counts["extrapolate"] == max(counts.values()), (scenario, counts)
+
+
+def test_missing_epochs_of_the_scene_fail_at_start_up():
+    cfg = compose_cfg(["scenario=granular_push"])
+    with open_dict(cfg):
+        del cfg.dynamics.epochs["granular_push"]
+    with pytest.raises(ConfigError, match="dynamics.epochs.*an entry for scenario 'granular_push'"):
+        validate(cfg)

@@ -72,8 +72,10 @@ def validate(cfg: DictConfig) -> None:
     validate_scenario(cfg.scenario)
     validate_generate(cfg.generate)
     validate_eval(cfg.eval)
+    validate_perception(cfg.perception, cfg.scale, cfg.scenario)
     validate_dynamics(cfg.dynamics)
     validate_dynamics_steps(cfg.dynamics, cfg.scale)
+    validate_epochs(cfg.dynamics, cfg.scenario)
 
 
 def validate_dynamics_steps(d: DictConfig, scale: DictConfig) -> None:
@@ -123,22 +125,110 @@ def _non_negative_float(cfg: DictConfig, key: str) -> None:
              and math.isfinite(value), _path(cfg, key), value, "a finite number >= 0")
 
 
+def _optional_positive_float(cfg: DictConfig, key: str) -> None:
+    if _get(cfg, key) is not None:
+        _positive_float(cfg, key)
+
+
+def _fraction(cfg: DictConfig, key: str, closed_low: bool = True) -> None:
+    value = _get(cfg, key)
+    low_ok = (lambda v: v >= 0) if closed_low else (lambda v: v > 0)
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and low_ok(value) and value <= 1,
+             _path(cfg, key), value, f"a number in {'[' if closed_low else '('}0, 1]")
+
+
+def _optimizer(cfg: DictConfig) -> None:
+    _require(bool(_get(cfg, "_target_")), _path(cfg, "_target_"), cfg.get("_target_"), "an optimizer class path")
+    _positive_float(cfg, "lr")
+
+
+BACKBONES = ("resnet18", "resnet34")
+
+
+def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> None:
+    """Every perception key the training and the read-out use (docs/perception.md)."""
+    _one_of(p.encoder, "backbone", BACKBONES)
+    _positive_int(p.encoder, "n_layers")
+    for key in ("width", "n_blocks"):
+        _positive_int(p.field, key)
+    combine = _get(p.field, "combine_layer")
+    _require(isinstance(combine, int) and 0 <= combine <= p.field.n_blocks, _path(p.field, "combine_layer"), combine,
+             f"an integer in 0..{p.field.n_blocks} (perception.field.n_blocks)")
+    for key in ("n_freqs", "n_dir_freqs"):
+        _positive_int(p.field, key, minimum=0)
+    _positive_float(p.field, "density_scale")
+    for key in ("n_samples", "chunk_rays", "n_probe"):
+        _positive_int(p.renderer, key)
+    _positive_int(p.renderer, "n_fine", minimum=0)
+    _positive_float(p.renderer, "sigma_max")
+    for key in ("rgb_weight", "mask_weight", "occupancy_weight", "occupancy_solid_weight"):
+        _non_negative_float(p.module, key)
+    _bool(p.module, "hull")
+    _positive_int(p.module, "hull_dilate_px", minimum=0)
+    _optimizer(p.optimizer)
+    d = p.data
+    for key in ("frames_per_batch", "rays_per_frame", "val_frames", "val_rays", "frame_stride"):
+        _positive_int(d, key)
+    views = min(int(scale.views), len(sc.cameras.elevations_deg))
+    n_source = _get(d, "n_source")
+    _require(isinstance(n_source, int) and not isinstance(n_source, bool) and 1 <= n_source <= views,
+             _path(d, "n_source"), n_source, f"an integer in 1..{views} (the views rendered at this scale)")
+    _fraction(d, "fg_fraction")
+    _optional_positive_int(d, "train_frames_per_epoch")
+    _bool(d, "preload")
+    _positive_int(d, "num_workers", minimum=0)
+    _positive_int(p.train, "max_epochs")
+    _positive_int(p.train, "max_steps", minimum=-1)
+    r = p.readout
+    for key in ("threshold", "occluder_threshold"):
+        value = _get(r, key)
+        _require(isinstance(value, (int, float)) and not isinstance(value, bool) and 0 < value < 1,
+                 _path(r, key), value, "an occupancy in (0, 1)")
+    _bool(r, "carve")
+    _positive_int(r, "dilate_px", minimum=0)
+    min_views = _get(r, "min_views")
+    _require(isinstance(min_views, int) and not isinstance(min_views, bool) and 1 <= min_views <= views,
+             _path(r, "min_views"), min_views, f"an integer in 1..{views} (the views rendered at this scale)")
+    for key in ("block", "frames_per_encode"):
+        _positive_int(r, key)
+
+
 def validate_dynamics(d: DictConfig) -> None:
-    """The dynamics keys the training recipe reads (docs/dynamics.md)."""
+    """Every dynamics key the training recipe reads (docs/dynamics.md)."""
     _positive_int(d, "n_history")
     _positive_int(d, "frame_stride")
     _bool(d, "gravity_prior")
-    _positive_int(d.network, "hidden")
-    _positive_int(d.network, "steps")
+    for key in ("hidden", "steps", "encoder_layers"):
+        _positive_int(d.network, key)
+    g = d.graph
+    for key in ("delta_scale", "scale_delta_factor", "shape_spacing", "rigid_link_radius", "feature_clip"):
+        _positive_float(g, key)
+    _positive_int(g, "max_neighbours")
+    for key in ("chamfer_weight", "spacing_weight", "emd_weight", "position_weight"):
+        _non_negative_float(d.loss, key)
+    _bool(d.loss, "spacing")
+    _optional_positive_float(d.loss, "d_min_factor")
     _one_of(d.data, "source", ("inferred", "particles"))
     _bool(d.data, "burn_in")
     _bool(d.data, "observed_history")
     _non_negative_float(d.data, "input_noise_m")
     _positive_int(d.data, "horizon")
-    _positive_int(d.data, "batch_size")
-    factor = _get(d.loss, "d_min_factor")
-    if factor is not None:
-        _positive_float(d.loss, "d_min_factor")
+    _optional_positive_int(d.data, "val_horizon")
+    for key in ("batch_size", "start_stride"):
+        _positive_int(d.data, key)
+    _optional_positive_int(d.data, "max_particles")
+    _positive_int(d.data, "num_workers", minimum=0)
+    _optimizer(d.optimizer)
+    _optional_positive_float(d, "max_time_s")
+    _optional_positive_int(d, "num_threads")
+    _optional_positive_int(d, "eval_horizon")
+
+
+def validate_epochs(d: DictConfig, sc: DictConfig) -> None:
+    """The dynamics epochs of this scene exist (they are keyed by scene name)."""
+    epochs = _get(d, "epochs")
+    _require(sc.name in epochs, "dynamics.epochs", dict(epochs), f"a mapping with an entry for scenario {sc.name!r}")
+    _positive_int(epochs, sc.name)
 
 
 ENGINES = ("genesis", "analytic")
