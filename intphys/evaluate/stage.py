@@ -13,48 +13,61 @@ the stiff/extreme cases are reported next to the errors. Outputs in ``<run dir>/
 metrics.json, metrics.csv, report.md, per-step curves, error-vs-run-time plot, rollout GIFs
 (3-D, prediction beside the simulator), the predicted rollouts (``rollouts/<split>/<episode>.h5``,
 ``intphys.evaluate.rollout_files``); the same numbers and figures in TensorBoard.
+
+This module runs the loop (``run``: set-up, one ``evaluate_split`` per split, the
+report); the pieces live beside it: ``methods`` (what rolls out), ``summary`` (scores and
+aggregates), ``stiff`` (the stiff cases), ``figures`` (plots, GIFs, TensorBoard).
 """
 
 from __future__ import annotations
 
-import copy
 import json
 import logging
 import statistics
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 
 import numpy as np
-import torch
-from omegaconf import DictConfig, open_dict
+from omegaconf import DictConfig
 from tqdm import tqdm
 
-from intphys.dynamics import copy_last, inference
-from intphys.evaluate import plots
+from intphys.dynamics import inference
+from intphys.dynamics.data import particle_subset
+from intphys.dynamics.stage import dynamics_key, frame_stride, points_dir
+from intphys.evaluate.figures import (
+    VideoInput,
+    log_tensorboard,
+    make_figures,
+    video_input,
+)
+from intphys.evaluate.methods import active_methods
 from intphys.evaluate.motion import (
-    MaterialMotion,
     above_floor,
     perception_floor,
-    score_motion,
     summarise_floor,
-    summarise_motion,
 )
 from intphys.evaluate.quantities import (
     Quantity,
-    QuantitySeries,
     resolve,
-    summarise_quantity,
 )
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollout_files import write_rollouts
 from intphys.evaluate.rollouts import (
-    RolloutResult,
     free_classes,
-    hold_last,
     run_rollout,
     score_step,
 )
+from intphys.evaluate.stiff import stiff_cases
+from intphys.evaluate.summary import (
+    _first,
+    bounded,
+    copy_last_verdicts,
+    score_episode,
+    summarise_method,
+    summary_numbers,
+)
+from intphys.perception.stage import perception_dir
+from intphys.shared.config import ConfigError
 from intphys.shared.dataset import (
     DatasetIndex,
     MissingStageOutput,
@@ -63,34 +76,12 @@ from intphys.shared.dataset import (
 )
 from intphys.shared.episode import Episode, read_episode
 from intphys.shared.points_io import read_point_clouds
-from intphys.shared.pointsets import fps_indices
-from intphys.shared.training import make_logger
 
 log = logging.getLogger("intphys.evaluate")
 
 
-def _learned(model, init_points, init_class, shape_points, horizon, bf16: bool = False):
-    return inference.rollout(model, init_points, init_class, shape_points, horizon, n_past=0, return_info=True,
-                             bf16=bf16)
-
-
-def _copy_last(model, init_points, init_class, shape_points, horizon):
-    return copy_last.rollout(None, init_points, init_class, shape_points, horizon)
-
-
-METHODS = {"learned": _learned, "learned_bf16": partial(_learned, bf16=True), "copy_last": _copy_last}
-
-
-def active_methods(ev: DictConfig) -> dict:
-    """The rollout methods this evaluation runs: learned (float32), copy-last, and the
-    learned model with bfloat16 matrix products unless ``eval.bf16_rollouts`` is off."""
-    return {m: fn for m, fn in METHODS.items() if m != "learned_bf16" or ev.bf16_rollouts}
-
-
 def dynamics_summary(cfg: DictConfig, index: DatasetIndex) -> dict:
     """The trained dynamics stage's summary (checkpoint path), or a clear error."""
-    from intphys.dynamics.stage import dynamics_key, points_dir
-
     source = cfg.dynamics.data.source
     key = dynamics_key(cfg, points_dir(cfg).name if source == "inferred" else "particles")
     path = index.stage_dir("dynamics", key) / "summary.json"
@@ -108,8 +99,6 @@ def start_cloud(cfg, clouds, ep: Episode, free: dict[int, str], name: str) -> tu
     """Frame-0 cloud of the free classes: inferred (default), or for the ground-truth-particle
     baseline the particle subset its training draws for this episode (same seed and name)."""
     if cfg.dynamics.data.source == "particles":
-        from intphys.dynamics.data import particle_subset  # the selection training uses
-
         idx = particle_subset(ep.class_id, ep.classes, list(cfg.scenario.materials),
                               cfg.dynamics.data.max_particles, int(cfg.seed), name)
         return ep.positions[0][idx], ep.class_id[idx]
@@ -118,55 +107,6 @@ def start_cloud(cfg, clouds, ep: Episode, free: dict[int, str], name: str) -> tu
     if not keep.any():
         log.warning("%s frame 0: the inferred cloud has no free-material points; episode skipped", name)
     return pts[keep], cls[keep]
-
-
-@dataclass
-class EpisodeScores:
-    """One method's rollout of one episode: per-step errors, motion per material, scene quantities."""
-
-    rollout: RolloutResult
-    motion: dict[str, MaterialMotion]
-    quantities: dict[str, QuantitySeries]
-
-
-def score_episode(r: RolloutResult, ep: Episode, init_p: np.ndarray, free: dict[int, str],
-                  quantities: dict[str, Quantity]) -> EpisodeScores:
-    """Motion and scene quantities of rollout ``r`` (from ``init_p (N, 3)``) over the steps the simulator has."""
-    pred = r.pred[:min(r.steps, ep.n_frames - 1)]
-    return EpisodeScores(r, score_motion(pred, r.pred_class, init_p, ep.positions, ep.class_id, free),
-                         {n: q.compute(ep, init_p, pred, r.pred_class) for n, q in quantities.items()})
-
-
-def summarise_method(scores: list[EpisodeScores], quantities: dict[str, Quantity]) -> dict:
-    """One method's split-level numbers (``aggregate``, ``summarise_motion``, quantities)."""
-    return {**aggregate([s.rollout for s in scores]), **summarise_motion([s.motion for s in scores]),
-            "quantities": {n: summarise_quantity([s.quantities[n] for s in scores], q.unit)
-                           for n, q in quantities.items()}}
-
-
-@dataclass
-class VideoInput:
-    """What a rollout GIF shows (H steps): predicted (H, N, 3) and simulated (H, P, 3)
-    matter with a colour per point, each shape's surface points (H, M, 3)."""
-
-    name: str
-    pred: np.ndarray
-    pred_colours: np.ndarray
-    truth: np.ndarray
-    truth_colours: np.ndarray
-    shapes: list[np.ndarray]
-
-
-def video_input(r: RolloutResult, ep: Episode, free: dict[int, str], shape_names: list[str], name: str) -> VideoInput:
-    """Rollout ``r`` of ``ep`` as its GIF shows it: steps 1..H, the free matter coloured by material."""
-    steps = min(r.steps, ep.n_frames - 1)
-    keep = np.isin(ep.class_id, list(free))
-
-    def colours(cls):
-        return np.array([plots.MATERIAL_COLOURS.get(free[int(c)], "k") for c in cls])
-
-    return VideoInput(name, r.pred[:steps], colours(r.pred_class), ep.positions[1:steps + 1][:, keep],
-                      colours(ep.class_id[keep]), [ep.shapes[n]["points"][1:steps + 1] for n in shape_names])
 
 
 @dataclass
@@ -182,6 +122,7 @@ class EvalSetup:
     pts_dir: Path | None
     bounds: np.ndarray
     out_dir: Path
+    stride: int = 1          # frames per model step: every method is scored on frames 0, s, 2s, ...
 
 
 @dataclass
@@ -206,7 +147,7 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
     perc = {m: [] for m in sorted(set(st.free.values()))}
     floors = []
     out = SplitOutcome({}, {}, None)
-    stride = st.model.frame_stride   # every method is scored on the frames one model step reaches
+    stride = st.stride
     for path in tqdm(paths, desc=f"evaluate {split}", unit="episode"):
         ep = read_episode(path, images=False, frame_stride=stride)
         name = path.stem
@@ -246,28 +187,9 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
     return out
 
 
-def versus_copy_last(ours: float, base: float, tolerance: float) -> str:
-    """"beats copy-last" when ``ours`` is at least ``tolerance`` (relative) below the
-    copy-last error ``base``, "does not beat copy-last" when that far above, else "ties copy-last"."""
-    if not 0 <= tolerance < 1:
-        raise ValueError(f"eval.tie_tolerance={tolerance}; allowed: a relative tolerance in [0, 1)")
-    if abs(ours - base) < tolerance * base:
-        return "ties copy-last"
-    return "beats copy-last" if ours < base else "does not beat copy-last"
-
-
-def copy_last_verdicts(results: dict, tolerance: float) -> dict[str, str]:
-    """Per split with episodes: the learned mean Chamfer against copy-last's (``versus_copy_last``)."""
-    ours, base = results["learned"], results["copy_last"]
-    return {s: versus_copy_last(v["chamfer_mean"], base[s]["chamfer_mean"], tolerance) for s, v in ours.items()
-            if v["episodes"] and v["chamfer_mean"] is not None and base[s]["chamfer_mean"] is not None}
-
-
 def stage_timings(cfg: DictConfig, dyn: dict, results: dict, engine_times: list[float], engine: str,
                   pts_dir: Path | None) -> dict:
     """Time of every stage and of the physics engine, for the error-against-run-time table."""
-    from intphys.perception.stage import perception_dir
-
     perception = _stage_json(perception_dir(cfg) / "done.json")
     points = _stage_json(pts_dir / "summary.json") if pts_dir else {}
     engine_step = statistics.median(engine_times) if engine_times else None
@@ -285,16 +207,26 @@ def stage_timings(cfg: DictConfig, dyn: dict, results: dict, engine_times: list[
     }
 
 
+def model_stride(cfg: DictConfig, model) -> int:
+    """The run's frames per model step (``dynamics.frame_stride``), checked against the
+    trained model's own (a checkpoint trained at another stride cannot be scored here)."""
+    stride = frame_stride(cfg)
+    trained = getattr(model, "frame_stride", stride)
+    if trained != stride:
+        raise ConfigError(f"invalid config: dynamics.frame_stride={stride}, but the trained model steps "
+                          f"{trained} frames at a time; allowed: {trained}")
+    return stride
+
+
 def run(cfg: DictConfig) -> dict:
     index = DatasetIndex.from_config(cfg)
     dyn = dynamics_summary(cfg, index)
-    from intphys.dynamics.stage import points_dir
-
     ev = cfg.eval
-    st = EvalSetup(cfg, index, inference.load_dynamics(dyn["checkpoint"]), active_methods(ev),
+    model = inference.load_dynamics(dyn["checkpoint"])
+    st = EvalSetup(cfg, index, model, active_methods(ev),
                    free_classes(index.classes, index.materials), resolve(list(cfg.scenario.get("quantities") or [])),
                    points_dir(cfg) if cfg.dynamics.data.source == "inferred" else None,
-                   np.array(index.meta["bounds_m"]), Path(cfg.paths.output_dir) / "eval")
+                   np.array(index.meta["bounds_m"]), Path(cfg.paths.output_dir) / "eval", model_stride(cfg, model))
     st.out_dir.mkdir(parents=True, exist_ok=True)
     results = {m: {} for m in st.methods}
     perception_err, floors, videos = {}, {}, {}
@@ -327,7 +259,7 @@ def run(cfg: DictConfig) -> dict:
                # (gt_particles: the same model trained on the simulator's particles).
                "model": cfg.baseline.name if cfg.baseline.name != "none" else "learned",
                "source": cfg.dynamics.data.source,
-               "frame_stride": st.model.frame_stride,   # steps, curves and videos are every s-th frame
+               "frame_stride": st.stride,   # steps, curves and videos are every s-th frame
                "perception_chamfer": perception_err, "perception_floor": floors,
                "quantities": list(st.quantities),
                "timings": stage_timings(cfg, dyn, results, engine_times, engine_name, st.pts_dir),
@@ -343,252 +275,3 @@ def run(cfg: DictConfig) -> dict:
     return {"report": str(report), "metrics": str(st.out_dir / "metrics.json"), **summary_numbers(metrics)}
 
 
-def _first(by_split: dict, key: str):
-    vals = [v[key] for v in by_split.values() if v.get(key) is not None]
-    return vals[0] if vals else None
-
-
-def aggregate(rs: list) -> dict:
-    """Means over episodes: per material and overall, per-step curves, timing, health."""
-    if not rs:
-        return {"episodes": 0, "chamfer_mean": None, "emd_mean": None}
-    mats = sorted(rs[0].chamfer)
-    out = {"episodes": len(rs), "finite": all(r.finite for r in rs), "clamped": sum(r.clamped for r in rs),
-           "max_speed_m_s": max_speed(rs)}
-    for metric in ("chamfer", "emd"):
-        per_mat = {}
-        for m in mats:
-            vals = [getattr(r, metric)[m] for r in rs if len(getattr(r, metric)[m])]
-            per_mat[m] = float(np.nanmean(np.concatenate(vals))) if vals else None
-        out[metric] = per_mat
-        out[f"{metric}_mean"] = float(np.nanmean([v for v in per_mat.values() if v is not None])) \
-            if any(v is not None for v in per_mat.values()) else None
-        # Per-step curve averaged over materials and episodes (episodes may differ in length).
-        steps = max(len(getattr(r, metric)[m]) for r in rs for m in mats)
-        curve = np.full((len(rs) * len(mats), steps), np.nan)
-        for i, r in enumerate(rs):
-            for j, m in enumerate(mats):
-                v = getattr(r, metric)[m]
-                curve[i * len(mats) + j, :len(v)] = v
-        out[f"{metric}_per_step"] = np.nanmean(curve, axis=0).tolist() if steps else []
-    out["time_per_rollout_s"] = float(np.median([r.time_s for r in rs]))
-    out["time_per_step_s"] = float(np.median([r.time_s / max(r.steps, 1) for r in rs]))
-    return out
-
-
-def max_speed(rs: list) -> float | None:
-    """Fastest predicted point over rollouts ``rs`` (m/s); None when no rollout has one."""
-    speeds = [r.max_speed_m_s for r in rs if np.isfinite(r.max_speed_m_s)]
-    return float(max(speeds)) if speeds else None
-
-
-def bounded(finite: bool, speed: float | None, cfg) -> bool:
-    """A rollout stays physical: finite, and no predicted point faster than the speed
-    every simulated episode must stay under (``generate.checks.max_speed_m_s``). Points
-    clamped at the scene's floor are matter resting on the table, not a divergence, so
-    the clamp count is reported beside this, not part of it."""
-    return bool(finite and speed is not None and speed <= float(cfg.generate.checks.max_speed_m_s))
-
-
-def stiff_cases(cfg, model, inputs, free, bounds) -> list[dict]:
-    """The stiff/extreme cases; each: finite, bounded, error (mean Chamfer)."""
-    ev = cfg.eval
-    rows = []
-
-    def record(case, rs, note):
-        if not rs:
-            return
-        finite = all(r.finite for r in rs)
-        rows.append({"case": case, "episodes": len(rs), "finite": finite,
-                     "bounded": bounded(finite, max_speed(rs), cfg), "max_speed_m_s": max_speed(rs),
-                     "clamped": sum(r.clamped for r in rs),
-                     "chamfer": float(np.nanmean([r.mean_chamfer for r in rs])), "note": note})
-
-    def roll(init_p, init_c, shapes, ep, horizon):
-        return run_rollout(_learned, model, init_p, init_c, shapes, ep.positions, ep.class_id, horizon, free,
-                           int(ev.emd_points), bounds, float(ep.attrs["dt"]))
-
-    if "long_horizon" in ev.stiff_cases:
-        rs = [roll(p, c, hold_last(s, 2 * h + 1), ep, 2 * h) for _, ep, p, c, s, h in inputs]
-        record("long_horizon", rs, "2x the evaluation horizon; shapes held still after the episode ends; "
-                                   "error over the frames the simulator has")
-    for case, factor in (("dense_cloud", 4), ("sparse_cloud", 0.25)):
-        if case not in ev.stiff_cases:
-            continue
-        rs = []
-        for _, ep, p, c, s, h in inputs:
-            if factor > 1:
-                spacing = _median_spacing(p)
-                rng = np.random.default_rng(0)
-                p2 = np.concatenate([p] + [p + rng.normal(0, 0.2 * spacing, p.shape) for _ in range(factor - 1)])
-                c2 = np.tile(c, factor)
-            else:
-                idx = fps_indices(p, max(1, int(len(p) * factor)))
-                p2, c2 = p[idx], c[idx]
-            rs.append(roll(p2.astype(np.float32), c2, s, ep, h))
-        record(case, rs, f"start cloud with {factor}x the inferred points")
-    if "fast_actions" in ev.stiff_cases:
-        rs = fast_action_rollouts(cfg, roll, inputs, free, model.frame_stride)
-        record("fast_actions", rs, "episodes generated with actions 2x as fast; start from simulator "
-                                   "particles thinned (FPS) to the inferred cloud size")
-    return rows
-
-
-def fast_action_rollouts(cfg, roll, inputs, free, frame_stride: int = 1) -> list:
-    from intphys.generate.stage import generate_isolated
-
-    fast = copy.deepcopy(cfg)  # a shallow DictConfig copy would share (and change) cfg.generate
-    with open_dict(fast):
-        fast.generate.speed_factor = float(cfg.generate.speed_factor) * 2
-        fast.scale.trajectories_per_setting = 1
-        fast.scenario.settings = {k: cfg.scenario.settings[k] for k in cfg.eval.fast_actions_settings}
-    try:
-        ds = DatasetIndex.load(generate_isolated(fast)["root"])
-    except Exception as e:  # noqa: BLE001 - reported in the stability table, not fatal
-        log.warning("fast-action episodes could not be generated: %s", e)
-        return []
-    n_init = int(np.median([len(p) for _, _, p, _, _, _ in inputs])) if inputs else 64
-    rs = []
-    for path in [p for split in ("train", "val", "test", "extrapolate") for p in ds.episode_paths(split)]:
-        ep = read_episode(path, images=False, frame_stride=frame_stride)
-        keep = np.isin(ep.class_id, list(free))
-        p0, c0 = ep.positions[0][keep], ep.class_id[keep]
-        idx = fps_indices(p0, n_init)
-        shapes = {n: ep.shapes[n]["points"] for n in ds.shapes}
-        rs.append(roll(p0[idx], c0[idx], shapes, ep, ep.n_frames - 1))
-    return rs
-
-
-def _median_spacing(p: np.ndarray) -> float:
-    if len(p) < 2:
-        return 0.01
-    t = torch.from_numpy(p[:512])
-    d = torch.cdist(t, t)
-    d.fill_diagonal_(float("inf"))
-    return float(d.min(1).values.median())
-
-
-def _curves(methods: dict, key: str) -> dict[str, np.ndarray]:
-    """``{"<method> / <split>": per-step curve}`` of ``key`` (None -> NaN: a gap in the plot)."""
-    return {f"{m} / {s}": np.array(v[key], dtype=float) for m, by in methods.items() for s, v in by.items()
-            if v.get(key)}
-
-
-def _quantity_figure(metrics: dict, name: str, path: Path, title: str) -> np.ndarray | None:
-    """Per-step plot of one scene quantity: each method's prediction and the simulator's
-    value (dashed), or each method's error for a quantity that is an error."""
-    q = {m: {s: v["quantities"][name] for s, v in by.items() if name in v.get("quantities", {})}
-         for m, by in metrics["methods"].items()}
-    unit = next((x["unit"] for by in q.values() for x in by.values()), "")
-    if any(x["pred_per_step"] for by in q.values() for x in by.values()):
-        curves = _curves(q, "pred_per_step")
-        # copy-last never has a non-finite step: its simulator curve has no gaps.
-        sim = q.get("copy_last") or next(iter(q.values()))
-        refs = {f"simulator / {s}": np.array(x["sim_per_step"], dtype=float) for s, x in sim.items()
-                if x["sim_per_step"]}
-    else:
-        curves, refs = _curves(q, "abs_error_per_step"), None
-    if not curves:
-        return None
-    return plots.error_curves(curves, f"{name} ({unit})", title, path, refs)
-
-
-def make_figures(cfg, metrics: dict, videos: dict[str, VideoInput], bounds: np.ndarray, out_dir: Path) -> dict:
-    """Every figure of the report: ``{name: (path, RGB array or GIF frames)}``."""
-    figs = {}
-    scene = cfg.scenario.name
-    floor = {f"perception floor / {s}": np.array(f["per_step"], dtype=float)
-             for s, f in metrics["perception_floor"].items() if f["per_step"]}
-    for key, ylabel, what, refs in (("chamfer_per_step", "Chamfer (m)", "Chamfer", floor),
-                                    ("emd_per_step", "EMD (m)", "EMD", None),
-                                    ("chamfer_matched_per_step", "density-matched Chamfer (m)",
-                                     "density-matched Chamfer", floor)):
-        curves = _curves(metrics["methods"], key)
-        if curves:
-            path = out_dir / f"{key}.png"
-            figs[key] = (path, plots.error_curves(curves, ylabel, f"{scene}: {what} per step", path, refs))
-    for name in metrics["quantities"]:
-        path = out_dir / f"{name}_per_step.png"
-        img = _quantity_figure(metrics, name, path, f"{scene}: {name} per step")
-        if img is not None:
-            figs[f"{name}_per_step"] = (path, img)
-    pts = [{"label": f"{m} / {s}", "time_s": v["time_per_step_s"], "error": v["chamfer_mean"]}
-           for m, by in metrics["methods"].items() for s, v in by.items() if v.get("chamfer_mean") is not None]
-    if pts:
-        path = out_dir / "error_vs_runtime.png"
-        figs["error_vs_runtime"] = (path, plots.error_vs_runtime(
-            pts, f"{scene} ({cfg.scale.name}): error against run time", path,
-            metrics["timings"]["engine_per_frame_s"]))
-    if cfg.eval.videos:
-        shown = {s: v for s, v in videos.items() if len(v.pred)}   # a zero-step rollout has nothing to show
-        for split, v in shown.items():
-            path = out_dir / f"rollout_{split}_{v.name}.gif"
-            figs[f"rollout_{split}"] = (path, plots.rollout_video(v.pred, v.pred_colours, v.truth, v.truth_colours,
-                                                                  v.shapes, bounds, "learned", path))
-    return figs
-
-
-SUMMARY_SCALARS = ("motion_ratio", "centroid_error", "chamfer_matched", "late_chamfer")
-
-
-def _add_curve(tb, tag: str, values) -> None:
-    for k, val in enumerate(values or []):
-        if val is not None:
-            tb.add_scalar(tag, val, k + 1)
-
-
-def log_tensorboard(cfg, metrics: dict, figures: dict) -> None:
-    """Curves, scalars and figures to the configured logger's writer (when it has one)."""
-    logger = make_logger(cfg, "evaluate")
-    tb = getattr(logger, "experiment", None)
-    if not hasattr(tb, "add_scalar"):
-        return
-    for m, by in metrics["methods"].items():
-        for s, v in by.items():
-            for key in ("chamfer", "emd", "chamfer_matched"):
-                _add_curve(tb, f"eval/{s}/{m}/{key}", v.get(f"{key}_per_step"))
-            for name, q in v.get("quantities", {}).items():
-                _add_curve(tb, f"eval/{s}/{m}/{name}", q["pred_per_step"] or q["abs_error_per_step"])
-                if m == "copy_last" and q["sim_per_step"]:
-                    _add_curve(tb, f"eval/{s}/simulator/{name}", q["sim_per_step"])
-            for key in SUMMARY_SCALARS:
-                for mat, val in (v.get(key) or {}).items():
-                    if val is not None:
-                        tb.add_scalar(f"eval/{s}/{m}/{key}/{mat}", val, 0)
-    for s, f in metrics["perception_floor"].items():
-        _add_curve(tb, f"eval/{s}/perception_floor", f["per_step"])
-    for name, (_, img) in figures.items():
-        if img.ndim == 3:
-            tb.add_image(f"eval/{name}", img, dataformats="HWC")
-        else:  # a rollout GIF (T, H, W, 3): eight frames as an image strip (TensorBoard's
-            # video summary needs moviepy 1.x, which Genesis's moviepy 2 replaces)
-            tb.add_images(f"eval/{name}", img[np.linspace(0, len(img) - 1, min(8, len(img))).astype(int)],
-                          dataformats="NHWC")
-    tb.flush()
-
-
-def _mean(values) -> float | None:
-    vals = [v for v in values if v is not None]
-    return float(np.mean(vals)) if vals else None
-
-
-def summary_numbers(metrics: dict) -> dict:
-    """What the CLI prints after a run (``intphys.cli.pipeline_summary``)."""
-    ours, base = metrics["methods"]["learned"], metrics["methods"]["copy_last"]
-    return {
-        "chamfer": {s: v["chamfer_mean"] for s, v in ours.items()},
-        "emd": {s: v["emd_mean"] for s, v in ours.items()},
-        "copy_last_chamfer": {s: v["chamfer_mean"] for s, v in base.items()},
-        "bf16_chamfer": {s: v["chamfer_mean"] for s, v in metrics["methods"].get("learned_bf16", {}).items()},
-        "beats_copy_last": metrics["beats_copy_last"],
-        "versus_copy_last": metrics["versus_copy_last"],
-        "late_chamfer": {s: v.get("late_chamfer_mean") for s, v in ours.items()},
-        "copy_last_late_chamfer": {s: v.get("late_chamfer_mean") for s, v in base.items()},
-        "floor_late_chamfer": {s: _mean(f["late_chamfer"].values()) for s, f in metrics["perception_floor"].items()},
-        "motion_ratio": {s: v.get("motion_ratio") or {} for s, v in ours.items()},
-        "quantity_last_error": {s: {n: q["last_abs_error"] for n, q in v.get("quantities", {}).items()}
-                                for s, v in ours.items()},
-        "perception_chamfer": metrics["perception_chamfer"],
-        "timings": metrics["timings"],
-        "stability": [{k: r[k] for k in ("case", "finite", "bounded") if k in r} for r in metrics["stability"]],
-    }

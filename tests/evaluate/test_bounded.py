@@ -7,7 +7,7 @@ import torch
 from conftest import compose_cfg
 
 from intphys.evaluate.rollouts import run_rollout
-from intphys.evaluate.stage import bounded, max_speed
+from intphys.evaluate.summary import bounded, max_speed
 
 
 def _moving(step_m: float):

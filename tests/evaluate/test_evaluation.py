@@ -11,19 +11,18 @@ from omegaconf import OmegaConf, open_dict
 
 from intphys.cli import pipeline_summary
 from intphys.dynamics import copy_last
+from intphys.evaluate.figures import make_figures, video_input
 from intphys.evaluate.motion import above_floor, perception_floor, summarise_floor
 from intphys.evaluate.quantities import resolve
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollouts import free_classes, hold_last, run_rollout, score_step
-from intphys.evaluate.stage import (
+from intphys.evaluate.stage import start_cloud
+from intphys.evaluate.summary import (
     aggregate,
-    make_figures,
     score_episode,
-    start_cloud,
     summarise_method,
     summary_numbers,
     versus_copy_last,
-    video_input,
 )
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode

@@ -1,0 +1,105 @@
+"""Stiff and extreme cases: rollouts twice the episode long, clouds 4x denser and 4x
+sparser than inferred, and episodes generated with actions twice as fast. Each case
+reports finite, bounded (no point faster than the simulator's own speed limit), the
+clamped count and the mean Chamfer."""
+
+
+from __future__ import annotations
+
+import copy
+import logging
+
+import numpy as np
+import torch
+from omegaconf import open_dict
+
+from intphys.evaluate.methods import learned_rollout
+from intphys.evaluate.rollouts import (
+    hold_last,
+    run_rollout,
+)
+from intphys.evaluate.summary import bounded, max_speed
+from intphys.generate.stage import generate_isolated
+from intphys.shared.dataset import (
+    DatasetIndex,
+)
+from intphys.shared.episode import read_episode
+from intphys.shared.pointsets import fps_indices
+
+log = logging.getLogger("intphys.evaluate")
+
+
+def stiff_cases(cfg, model, inputs, free, bounds) -> list[dict]:
+    """The stiff/extreme cases; each: finite, bounded, error (mean Chamfer)."""
+    ev = cfg.eval
+    rows = []
+
+    def record(case, rs, note):
+        if not rs:
+            return
+        finite = all(r.finite for r in rs)
+        rows.append({"case": case, "episodes": len(rs), "finite": finite,
+                     "bounded": bounded(finite, max_speed(rs), cfg), "max_speed_m_s": max_speed(rs),
+                     "clamped": sum(r.clamped for r in rs),
+                     "chamfer": float(np.nanmean([r.mean_chamfer for r in rs])), "note": note})
+
+    def roll(init_p, init_c, shapes, ep, horizon):
+        return run_rollout(learned_rollout, model, init_p, init_c, shapes, ep.positions, ep.class_id, horizon, free,
+                           int(ev.emd_points), bounds, float(ep.attrs["dt"]))
+
+    if "long_horizon" in ev.stiff_cases:
+        rs = [roll(p, c, hold_last(s, 2 * h + 1), ep, 2 * h) for _, ep, p, c, s, h in inputs]
+        record("long_horizon", rs, "2x the evaluation horizon; shapes held still after the episode ends; "
+                                   "error over the frames the simulator has")
+    for case, factor in (("dense_cloud", 4), ("sparse_cloud", 0.25)):
+        if case not in ev.stiff_cases:
+            continue
+        rs = []
+        for _, ep, p, c, s, h in inputs:
+            if factor > 1:
+                spacing = _median_spacing(p)
+                rng = np.random.default_rng(0)
+                p2 = np.concatenate([p] + [p + rng.normal(0, 0.2 * spacing, p.shape) for _ in range(factor - 1)])
+                c2 = np.tile(c, factor)
+            else:
+                idx = fps_indices(p, max(1, int(len(p) * factor)))
+                p2, c2 = p[idx], c[idx]
+            rs.append(roll(p2.astype(np.float32), c2, s, ep, h))
+        record(case, rs, f"start cloud with {factor}x the inferred points")
+    if "fast_actions" in ev.stiff_cases:
+        rs = fast_action_rollouts(cfg, roll, inputs, free, int(cfg.dynamics.frame_stride))
+        record("fast_actions", rs, "episodes generated with actions 2x as fast; start from simulator "
+                                   "particles thinned (FPS) to the inferred cloud size")
+    return rows
+
+
+def fast_action_rollouts(cfg, roll, inputs, free, frame_stride: int = 1) -> list:
+    fast = copy.deepcopy(cfg)  # a shallow DictConfig copy would share (and change) cfg.generate
+    with open_dict(fast):
+        fast.generate.speed_factor = float(cfg.generate.speed_factor) * 2
+        fast.scale.trajectories_per_setting = 1
+        fast.scenario.settings = {k: cfg.scenario.settings[k] for k in cfg.eval.fast_actions_settings}
+    try:
+        ds = DatasetIndex.load(generate_isolated(fast)["root"])
+    except Exception as e:  # noqa: BLE001 - reported in the stability table, not fatal
+        log.warning("fast-action episodes could not be generated: %s", e)
+        return []
+    n_init = int(np.median([len(p) for _, _, p, _, _, _ in inputs])) if inputs else 64
+    rs = []
+    for path in [p for split in ("train", "val", "test", "extrapolate") for p in ds.episode_paths(split)]:
+        ep = read_episode(path, images=False, frame_stride=frame_stride)
+        keep = np.isin(ep.class_id, list(free))
+        p0, c0 = ep.positions[0][keep], ep.class_id[keep]
+        idx = fps_indices(p0, n_init)
+        shapes = {n: ep.shapes[n]["points"] for n in ds.shapes}
+        rs.append(roll(p0[idx], c0[idx], shapes, ep, ep.n_frames - 1))
+    return rs
+
+
+def _median_spacing(p: np.ndarray) -> float:
+    if len(p) < 2:
+        return 0.01
+    t = torch.from_numpy(p[:512])
+    d = torch.cdist(t, t)
+    d.fill_diagonal_(float("inf"))
+    return float(d.min(1).values.median())
