@@ -16,11 +16,10 @@ kernel per new row count).
 The table gives, per size, the median over ``--repeats`` rollouts of: the graph build
 alone (first step); the whole step as the package runs it (float32, every exact speed-up
 on, glibc told to keep freed memory: "step"); the same with bfloat16 matrix products
-("bf16"); each exact speed-up switched off in turn (ratio to "step" in brackets): the
-split edge-side linear layer, the edge encoding once per step, the fused gathers
-(embedding_bag; also with bfloat16 products, "no_fused_bf16", to compare with "bf16");
-encoders ending linear so W_e folds into Q_e ("linear_end", another architecture), also
-with bfloat16 products; and, for "step" and "bf16", the per-step time of the very first
+("bf16"); the network's readable reference forward instead of its inference kernels
+("reference": the autograd path training runs, ``intphys/dynamics/network.py``, against
+``intphys/dynamics/kernels.py``; ratio to "step" in brackets); encoders ending linear so
+W_e folds into Q_e ("linear_end", another architecture), also with bfloat16 products; and, for "step" and "bf16", the per-step time of the very first
 rollout of the process (oneDNN compiles its kernels for each new row count then). With
 ``--compile``, "step" with ``torch.compile(network, dynamic=True)`` ("compiled"). Timings
 are inference (no gradient). Shared machines: the load average is printed with the table.
@@ -49,16 +48,12 @@ from intphys.shared.runtime import keep_freed_memory
 
 DELTA = 0.04            # FluidPour: 0.2 paper units x 0.2 m
 TARGET_NEIGHBOURS = 25
-VARIANTS = {            # name: network switches
+VARIANTS = {            # name: network arguments
     "default": {},
-    "no_split": {"split_edge_linear": False},
-    "no_cache": {"cache_edge_encoding": False},
-    "neither": {"split_edge_linear": False, "cache_edge_encoding": False},
-    "no_fused": {"fused_gathers": False},            # index_select / index_add instead of embedding_bag
     "linear_end": {"encoder_final_relu": False},     # encoders end linear: W_e folds into Q_e
 }
-BF16_TWINS = {"default": "bf16", "no_fused": "no_fused_bf16", "linear_end": "linear_end_bf16"}
-COLUMNS = ["bf16", "no_split", "no_cache", "neither", "no_fused", "no_fused_bf16", "linear_end", "linear_end_bf16"]
+BF16_TWINS = {"default": "bf16", "linear_end": "linear_end_bf16"}
+COLUMNS = ["bf16", "reference", "linear_end", "linear_end_bf16"]
 
 
 ROLLOUT_STEPS = 10      # steps per timed rollout: the graph changes from step to step
@@ -166,6 +161,13 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
             sim = make_simulator(switches)   # same seed, same weights
             sim.bf16 = True                  # bfloat16 products (AMX / AVX-512 BF16 where the CPU has them)
             fns[BF16_TWINS[name]] = rollout_fn(sim, free, shapes)
+    reference = rollout_fn(make_simulator({}), free, shapes)
+
+    def reference_forward():   # autograd on: the network runs its reference forward, not the kernels
+        with torch.enable_grad():
+            return reference()
+
+    fns["reference"] = reference_forward
     if compile_network:
         fns["compiled"] = rollout_fn(compiled_simulator(), free, shapes)
     first: dict[str, float] = {}

@@ -13,8 +13,6 @@ network:
   hidden: 150                 # Q_e, Q_v: 3-layer MLPs, 150 hidden; P_e, P_v: 150 out
   encoder_layers: 3
   steps: 2                    # L propagation steps (DPI-Net: 2)
-  split_edge_linear: true     # exact speed-ups; benchmarks/bench_dynamics.py measures them
-  cache_edge_encoding: true
 
 graph:
   delta_scale: 1.0            # x scenario.delta (the neighbour-threshold ablations)

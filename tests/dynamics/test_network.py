@@ -1,20 +1,16 @@
-"""The generic graph network: exact speed-up switches, permutation symmetry, gradients,
-fused gathers, the inference weight cache, bfloat16 products."""
+"""The generic graph network: the reference forward against the docstring's equations,
+the inference kernels against the reference, permutation symmetry, gradients, the weight
+cache, bfloat16 products."""
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import pytest
 import torch
 
-from intphys.dynamics.network import (
-    EdgeSegments,
-    EncodePropagateDecode,
-    bucket_rows,
-    pad_rows,
-)
+from intphys.dynamics.kernels import EdgeSegments, bucket_rows, pad_rows
+from intphys.dynamics.network import EncodePropagateDecode
 
 
 def random_graph(V=30, E=120, seed=0):
@@ -23,48 +19,35 @@ def random_graph(V=30, E=120, seed=0):
             torch.randint(0, V, (E,), generator=g), torch.randint(0, V, (E,), generator=g))
 
 
+def propagate(P, *parts):
+    """P([parts]): the paper's layer over the concatenation, as written."""
+    return torch.relu(P.linear(torch.cat(parts, dim=-1)))
+
+
 def reference_forward(net: EncodePropagateDecode, x_v, x_e, recv, send):
     """The module docstring's equations, written out with plain modules and loops."""
     z_v, z_e = net.node_encoder(x_v), net.edge_encoder(x_e)
     h = z_v
     for _ in range(net.steps):
-        m = net.edge_propagator(z_e, h[recv], h[send])
+        m = propagate(net.edge_propagator, z_e, h[recv], h[send])
         agg = torch.zeros_like(h)
         for e in range(len(recv)):
             agg[recv[e]] += m[e]
-        h = net.node_propagator(z_v, h, agg) + h
+        h = propagate(net.node_propagator, z_v, h, agg) + h
     return net.decoder(h)
 
 
-SWITCHES = [dict(split_edge_linear=a, cache_edge_encoding=b, fused_gathers=c)
-            for a, b, c in itertools.product([True, False], repeat=3)]
-
-
-@pytest.mark.parametrize("switches", SWITCHES, ids=lambda d: "-".join(k for k, v in d.items() if v) or "none")
-@pytest.mark.parametrize("grad", [True, False], ids=["autograd", "inference"])
-def test_speedups_compute_the_same_function(switches, grad):
+@pytest.mark.parametrize("final_relu", [True, False], ids=["relu_end", "linear_end"])
+@pytest.mark.parametrize("grad", [True, False], ids=["reference", "kernels"])
+def test_forward_and_kernels_compute_the_docstring_function(grad, final_relu):
     torch.manual_seed(0)
-    net = EncodePropagateDecode(7, 5, 3, hidden=24, steps=3, **switches)
+    net = EncodePropagateDecode(7, 5, 3, hidden=24, steps=3, encoder_final_relu=final_relu)
     x_v, x_e, r, s = random_graph()
     with torch.no_grad():
         ref = reference_forward(net, x_v, x_e, r, s)
     with torch.set_grad_enabled(grad):
         out = net(x_v, x_e, r, s)
     torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
-
-
-@pytest.mark.parametrize("grad", [True, False], ids=["autograd", "inference"])
-def test_linear_end_encoders_fold_into_the_edge_propagator(grad):
-    torch.manual_seed(6)
-    net = EncodePropagateDecode(7, 5, 3, hidden=24, steps=2, encoder_final_relu=False)
-    unfolded = EncodePropagateDecode(7, 5, 3, hidden=24, steps=2, encoder_final_relu=False, split_edge_linear=False)
-    unfolded.load_state_dict(net.state_dict())
-    assert net.fold and not unfolded.fold
-    x_v, x_e, r, s = random_graph()
-    with torch.no_grad():
-        ref = reference_forward(unfolded, x_v, x_e, r, s)
-    with torch.set_grad_enabled(grad):
-        torch.testing.assert_close(net(x_v, x_e, r, s), ref, rtol=1e-5, atol=1e-5)
 
 
 def test_large_graphs_take_the_padded_onednn_path_and_agree():
