@@ -127,3 +127,16 @@ def test_missing_epochs_of_the_scene_fail_at_start_up():
         del cfg.dynamics.epochs["granular_push"]
     with pytest.raises(ConfigError, match="dynamics.epochs.*an entry for scenario 'granular_push'"):
         validate(cfg)
+
+
+@pytest.mark.parametrize("experiment", sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")))
+def test_every_experiment_composes_and_each_swept_value_validates(experiment):
+    """The experiment file composes, and every job of its sweep is a valid config."""
+    from omegaconf import OmegaConf
+
+    validate(compose_cfg([f"experiment={experiment}"]))
+    params = OmegaConf.load(ROOT / "conf" / "experiment" / f"{experiment}.yaml").hydra.sweeper.params
+    assert params, f"{experiment}: no swept parameters"
+    for key, values in params.items():
+        for value in str(values).split(","):
+            validate(compose_cfg([f"experiment={experiment}", f"{key}={value.strip()}"]))

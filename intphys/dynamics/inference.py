@@ -32,7 +32,7 @@ import torch
 
 from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.shared.pointsets import voxel_subsample
-from intphys.shared.training import finite_or_raise
+from intphys.shared.training import finite_or_raise, load_checkpoint
 
 log = logging.getLogger(__name__)
 SIMULATOR_KEY = "simulator_config"
@@ -41,7 +41,7 @@ SIMULATOR_KEY = "simulator_config"
 def load_dynamics(checkpoint: str | Path, map_location: str = "cpu") -> ParticleSimulator:
     """Rebuild the simulator stored in a DynamicsModule checkpoint (self-contained: the
     config and the normalisation buffers travel in it). Returns it in eval mode."""
-    ckpt = torch.load(str(checkpoint), map_location=map_location, weights_only=False)
+    ckpt = load_checkpoint(checkpoint, map_location)
     if SIMULATOR_KEY not in ckpt:
         raise ValueError(f"{checkpoint} is not a dynamics checkpoint (no {SIMULATOR_KEY!r})")
     sim = ParticleSimulator.from_config(ckpt[SIMULATOR_KEY])

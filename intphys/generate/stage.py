@@ -9,12 +9,17 @@ child and only the summary comes back.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 
 from omegaconf import DictConfig, OmegaConf
 
+from intphys.shared.runtime import die_with_parent
 
-def _child(container: dict, queue) -> None:
+
+def _child(container: dict, queue, parent_pid: int) -> None:
     import warnings
+
+    die_with_parent(parent_pid)   # a killed run.py must not leave the engine writing into the cache
 
     # Genesis's kernel compiler warns about its own template cache on every start.
     warnings.filterwarnings("ignore", message=r".*Template mapper caching disabled.*")
@@ -39,7 +44,7 @@ def generate_isolated(cfg: DictConfig) -> dict:
         return generate_dataset(cfg)
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    proc = ctx.Process(target=_child, args=(OmegaConf.to_container(cfg, resolve=True), queue))
+    proc = ctx.Process(target=_child, args=(OmegaConf.to_container(cfg, resolve=True), queue, os.getpid()))
     proc.start()
     status, payload = queue.get()
     proc.join()

@@ -35,7 +35,7 @@ from intphys.shared.dataset import (
     write_json_atomic,
 )
 from intphys.shared.keys import config_key
-from intphys.shared.training import make_trainer, resume_checkpoint
+from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint
 
 log = logging.getLogger("intphys.perception")
 DONE = "done.json"
@@ -153,7 +153,7 @@ def load_trained(cfg: DictConfig, map_location="cpu") -> tuple[torch.nn.Module, 
     if not ckpt or not Path(ckpt).exists():
         raise MissingStageOutput(f"perception checkpoint {ckpt} is missing. Make it with: {make_command('perception', cfg)}")
     module = build_module(cfg)
-    state = torch.load(ckpt, map_location=map_location, weights_only=False)["state_dict"]
+    state = load_checkpoint(ckpt, map_location)["state_dict"]
     module.load_state_dict(state)
     module.eval()
     return module.encoder, module.field, str(ckpt)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from intphys.shared.episode import GENERATOR_VERSION
+from intphys.shared.episode import GENERATOR_VERSION, CorruptEpisodeError
 from intphys.shared.keys import config_key
 
 SPLIT_NAMES = ("train", "val", "test", "extrapolate")
@@ -73,7 +73,14 @@ class DatasetIndex:
         if not meta_path.exists():
             hint = f" Make it with: {make_cmd}" if make_cmd else ""
             raise MissingStageOutput(f"no finished dataset at {root} (dataset.json missing).{hint}")
-        return cls(root=root, meta=json.loads(meta_path.read_text()))
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            hint = f" Remove it and make it again with: {make_cmd}" if make_cmd else ""
+            raise CorruptEpisodeError(f"dataset index {meta_path} is corrupt ({e}).{hint}") from e
+        if not isinstance(meta, dict) or "classes" not in meta:
+            raise CorruptEpisodeError(f"dataset index {meta_path} is corrupt (no 'classes' entry)")
+        return cls(root=root, meta=meta)
 
     @classmethod
     def from_config(cls, cfg: DictConfig) -> "DatasetIndex":

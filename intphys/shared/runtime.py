@@ -45,3 +45,25 @@ def keep_freed_memory() -> bool:
     if not ok:
         log.debug("mallopt unavailable: keeping the C library's default allocator settings")
     return ok
+
+
+_PR_SET_PDEATHSIG = 1   # from <linux/prctl.h>
+
+
+def die_with_parent(parent_pid: int | None = None) -> bool:
+    """Ask the kernel to SIGKILL this process when its parent dies (Linux; elsewhere a
+    no-op that returns False). A spawned worker, such as the generation child, then never
+    outlives a killed ``run.py`` to race its re-run for the same cache files. With
+    ``parent_pid``, a parent that died before the request (while this process started)
+    ends this one at once."""
+    import os
+    import signal
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        ok = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os._exit(1)
+    return ok

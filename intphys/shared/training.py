@@ -79,6 +79,25 @@ def make_trainer(cfg: DictConfig, stage: str, ckpt_dir: Path, max_epochs: int,
                        callbacks=callbacks, default_root_dir=str(ckpt_dir), _convert_="all")
 
 
+class CorruptCheckpointError(RuntimeError):
+    """A checkpoint file cannot be read; the message names it."""
+
+
+def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
+    """``torch.load`` of a checkpoint of ours, with an error naming the file when it is
+    truncated or not a checkpoint (instead of pickle's bare message)."""
+    try:
+        ckpt = torch.load(str(path), map_location=map_location, weights_only=False)
+    except FileNotFoundError:
+        raise
+    except Exception as e:  # noqa: BLE001 - unpickling raises many kinds; all mean "unreadable"
+        raise CorruptCheckpointError(f"checkpoint {path} is unreadable (truncated or not a checkpoint: "
+                                     f"{type(e).__name__}: {e}); delete it and rerun its stage") from e
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise CorruptCheckpointError(f"checkpoint {path} is unreadable (no state_dict); delete it and rerun its stage")
+    return ckpt
+
+
 def resume_checkpoint(ckpt_dir: Path) -> str | None:
     """Path of ``last.ckpt`` when an interrupted run left one (Lightning resumes from it)."""
     last = Path(ckpt_dir) / "last.ckpt"

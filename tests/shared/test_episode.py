@@ -92,3 +92,14 @@ def test_frame_stride_keeps_every_sth_frame_and_scales_dt(tmp_path):
     assert "frame_stride" not in read_episode(path, images=False).attrs
     with pytest.raises(ValueError, match="frame_stride=0"):
         read_episode(path, frame_stride=0)
+
+
+def test_corrupt_dataset_index_is_named(tmp_path):
+    from intphys.shared.dataset import DatasetIndex
+
+    (tmp_path / "dataset.json").write_text('{"classes": ["background", ')      # cut mid-write
+    with pytest.raises(CorruptEpisodeError, match=r"dataset index .*dataset.json is corrupt.*make it again"):
+        DatasetIndex.load(tmp_path, make_cmd="python run.py stage=generate")
+    (tmp_path / "dataset.json").write_text("[]")
+    with pytest.raises(CorruptEpisodeError, match="no 'classes' entry"):
+        DatasetIndex.load(tmp_path)

@@ -33,3 +33,15 @@ def test_no_logger_drops_what_needs_one(tmp_path):
     fast = make_trainer(compose_config(["debug=fast"], tmp_path), "dynamics", tmp_path / "c2", max_epochs=1)
     # Lightning keeps a default (suppressed) checkpoint of its own; ours is not built.
     assert not any(isinstance(c, ModelCheckpoint) and c.dirpath == str(tmp_path / "c2") for c in fast.callbacks)
+
+
+def test_corrupt_checkpoint_is_named(tmp_path):
+    import pytest
+
+    from intphys.dynamics.inference import load_dynamics
+    from intphys.shared.training import CorruptCheckpointError
+
+    bad = tmp_path / "best.ckpt"
+    bad.write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(CorruptCheckpointError, match=r"checkpoint .*best.ckpt is unreadable"):
+        load_dynamics(bad)
