@@ -57,10 +57,10 @@ def make_callbacks(cfg: DictConfig, ckpt_dir: Path, monitor: str, with_logger: b
     ``monitor``) and ``last`` into ``ckpt_dir``; none that needs what the run lacks."""
     out = []
     for name, node in (cfg.get("callbacks") or {}).items():
-        if name == "checkpoint":
+        if name in ("checkpoint", "last_checkpoint"):
             if cfg.trainer.get("fast_dev_run"):
                 continue
-            out.append(instantiate(node, dirpath=str(ckpt_dir), monitor=monitor))
+            out.append(instantiate(node, dirpath=str(ckpt_dir), monitor=monitor if name == "checkpoint" else None))
         elif name == "lr_monitor" and not with_logger:
             continue
         else:
