@@ -6,7 +6,7 @@ import platform
 
 import pytest
 
-from intphys import runtime
+from intphys.shared import runtime
 
 
 def test_keep_freed_memory_is_idempotent():
