@@ -31,8 +31,8 @@ import numpy as np
 from omegaconf import DictConfig
 from tqdm import tqdm
 
+from intphys.dynamics import data as dynamics_data
 from intphys.dynamics import inference
-from intphys.dynamics.data import particle_subset
 from intphys.dynamics.stage import dynamics_key, frame_stride, points_dir
 from intphys.evaluate.figures import (
     VideoInput,
@@ -99,8 +99,9 @@ def start_cloud(cfg, clouds, ep: Episode, free: dict[int, str], name: str) -> tu
     """Frame-0 cloud of the free classes: inferred (default), or for the ground-truth-particle
     baseline the particle subset its training draws for this episode (same seed and name)."""
     if cfg.dynamics.data.source == "particles":
-        idx = particle_subset(ep.class_id, ep.classes, list(cfg.scenario.materials),
-                              cfg.dynamics.data.max_particles, int(cfg.seed), name)
+        idx = dynamics_data.particle_subset(   # the selection training uses
+            ep.class_id, ep.classes, list(cfg.scenario.materials), cfg.dynamics.data.max_particles,
+            int(cfg.seed), name)
         return ep.positions[0][idx], ep.class_id[idx]
     pts, cls = clouds[0]
     keep = np.isin(cls, list(free))
