@@ -38,12 +38,7 @@ from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.dynamics.probe import RolloutProbe
 from intphys.points import stage as points_stage
 from intphys.shared.config import ConfigError, d_min_m, delta_m
-from intphys.shared.dataset import (
-    DatasetIndex,
-    MissingStageOutput,
-    make_command,
-    write_json_atomic,
-)
+from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
 from intphys.shared.keys import config_key
 from intphys.shared.materials import class_materials
 from intphys.shared.pointsets import chamfer_distance

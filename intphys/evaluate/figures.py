@@ -2,7 +2,6 @@
 quantities, rollout GIFs (prediction beside the simulator); the same numbers and images
 in TensorBoard."""
 
-
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -11,9 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from intphys.evaluate import plots
-from intphys.evaluate.rollouts import (
-    RolloutResult,
-)
+from intphys.evaluate.rollouts import RolloutResult
 from intphys.shared.episode import Episode
 from intphys.shared.training import make_logger
 

@@ -3,7 +3,6 @@
 info for learned models). ``learned`` (float32), ``learned_bf16`` (bfloat16 matrix products:
 a point on the error-against-run-time plot) and ``copy_last`` (nothing moves)."""
 
-
 from __future__ import annotations
 
 from functools import partial

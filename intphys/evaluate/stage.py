@@ -34,29 +34,13 @@ from tqdm import tqdm
 from intphys.dynamics import data as dynamics_data
 from intphys.dynamics import inference
 from intphys.dynamics.stage import dynamics_key, frame_stride, points_dir
-from intphys.evaluate.figures import (
-    VideoInput,
-    log_tensorboard,
-    make_figures,
-    video_input,
-)
+from intphys.evaluate.figures import VideoInput, log_tensorboard, make_figures, video_input
 from intphys.evaluate.methods import active_methods
-from intphys.evaluate.motion import (
-    above_floor,
-    perception_floor,
-    summarise_floor,
-)
-from intphys.evaluate.quantities import (
-    Quantity,
-    resolve,
-)
+from intphys.evaluate.motion import above_floor, perception_floor, summarise_floor
+from intphys.evaluate.quantities import Quantity, resolve
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollout_files import write_rollouts
-from intphys.evaluate.rollouts import (
-    free_classes,
-    run_rollout,
-    score_step,
-)
+from intphys.evaluate.rollouts import free_classes, run_rollout, score_step
 from intphys.evaluate.stiff import stiff_cases
 from intphys.evaluate.summary import (
     _first,
@@ -68,12 +52,7 @@ from intphys.evaluate.summary import (
 )
 from intphys.perception.stage import perception_dir
 from intphys.shared.config import ConfigError
-from intphys.shared.dataset import (
-    DatasetIndex,
-    MissingStageOutput,
-    make_command,
-    write_json_atomic,
-)
+from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
 from intphys.shared.episode import Episode, read_episode
 from intphys.shared.points_io import read_point_clouds
 

@@ -3,7 +3,6 @@ sparser than inferred, and episodes generated with actions twice as fast. Each c
 reports finite, bounded (no point faster than the simulator's own speed limit), the
 clamped count and the mean Chamfer."""
 
-
 from __future__ import annotations
 
 import copy
@@ -14,15 +13,10 @@ import torch
 from omegaconf import open_dict
 
 from intphys.evaluate.methods import learned_rollout
-from intphys.evaluate.rollouts import (
-    hold_last,
-    run_rollout,
-)
+from intphys.evaluate.rollouts import hold_last, run_rollout
 from intphys.evaluate.summary import bounded, max_speed
 from intphys.generate.stage import generate_isolated
-from intphys.shared.dataset import (
-    DatasetIndex,
-)
+from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
 from intphys.shared.pointsets import fps_indices
 

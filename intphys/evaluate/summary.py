@@ -2,26 +2,15 @@
 aggregates (mean Chamfer / EMD, timing, finite, bounded), the verdict against copy-last
 and the numbers the CLI prints."""
 
-
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from intphys.evaluate.motion import (
-    MaterialMotion,
-    score_motion,
-    summarise_motion,
-)
-from intphys.evaluate.quantities import (
-    Quantity,
-    QuantitySeries,
-    summarise_quantity,
-)
-from intphys.evaluate.rollouts import (
-    RolloutResult,
-)
+from intphys.evaluate.motion import MaterialMotion, score_motion, summarise_motion
+from intphys.evaluate.quantities import Quantity, QuantitySeries, summarise_quantity
+from intphys.evaluate.rollouts import RolloutResult
 from intphys.shared.episode import Episode
 
 

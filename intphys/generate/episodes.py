@@ -18,34 +18,14 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from intphys.generate.geometry import (
-    cube_points,
-    quat_to_matrix,
-    sample_box_surfaces,
-    transform,
-)
-from intphys.generate.raycast import (
-    MultiViewRenderer,
-    boxes_mesh,
-    render_opacity,
-    spheres_mesh,
-)
-from intphys.generate.scenes import (
-    SettingSpec,
-    build_setting,
-    sample_episode,
-    shape_poses,
-)
+from intphys.generate.geometry import cube_points, quat_to_matrix, sample_box_surfaces, transform
+from intphys.generate.raycast import MultiViewRenderer, boxes_mesh, render_opacity, spheres_mesh
+from intphys.generate.scenes import SettingSpec, build_setting, sample_episode, shape_poses
 from intphys.generate.stability import check_episode
 from intphys.shared.cameras import camera_rig
 from intphys.shared.config import n_views
 from intphys.shared.dataset import dataset_root, generation_key, write_json_atomic
-from intphys.shared.episode import (
-    CorruptEpisodeError,
-    Episode,
-    read_attrs,
-    write_episode,
-)
+from intphys.shared.episode import CorruptEpisodeError, Episode, read_attrs, write_episode
 
 log = logging.getLogger(__name__)
 

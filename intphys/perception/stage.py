@@ -27,13 +27,7 @@ from intphys.perception.data import MultiViewDataModule
 from intphys.perception.encoder import EncoderWeightsError
 from intphys.perception.module import PerceptionModule
 from intphys.shared.config import grid_extent_m, grid_voxel_m
-from intphys.shared.dataset import (
-    DatasetIndex,
-    MissingStageOutput,
-    generation_key,
-    make_command,
-    write_json_atomic,
-)
+from intphys.shared.dataset import DatasetIndex, MissingStageOutput, generation_key, make_command, write_json_atomic
 from intphys.shared.keys import config_key
 from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint
 

@@ -5,12 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from intphys.dynamics.graph import (
-    build_graph,
-    connected_components,
-    radius_neighbours,
-    squared_distances,
-)
+from intphys.dynamics.graph import build_graph, connected_components, radius_neighbours, squared_distances
 from intphys.shared.pointsets import voxel_subsample
 
 

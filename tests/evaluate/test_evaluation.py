@@ -17,13 +17,7 @@ from intphys.evaluate.quantities import resolve
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollouts import free_classes, hold_last, run_rollout, score_step
 from intphys.evaluate.stage import start_cloud
-from intphys.evaluate.summary import (
-    aggregate,
-    score_episode,
-    summarise_method,
-    summary_numbers,
-    versus_copy_last,
-)
+from intphys.evaluate.summary import aggregate, score_episode, summarise_method, summary_numbers, versus_copy_last
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
 from intphys.shared.pointsets import fps_indices

@@ -7,19 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from intphys.evaluate.motion import (
-    above_floor,
-    perception_floor,
-    score_motion,
-    summarise_floor,
-    summarise_motion,
-)
-from intphys.shared.pointsets import (
-    chamfer_distance,
-    fps_indices,
-    late_start,
-    matched_chamfer,
-)
+from intphys.evaluate.motion import above_floor, perception_floor, score_motion, summarise_floor, summarise_motion
+from intphys.shared.pointsets import chamfer_distance, fps_indices, late_start, matched_chamfer
 
 FREE = {1: "fluid"}
 # Points 1 m apart: a shift by less than 0.5 m is each point's nearest-neighbour distance.

@@ -5,13 +5,7 @@ import pytest
 from conftest import compose_cfg
 
 from intphys.generate.actions import pour_actions, push_actions, shake_actions
-from intphys.generate.geometry import (
-    open_container_boxes,
-    quat_to_matrix,
-    quat_y,
-    sample_box_surfaces,
-    transform,
-)
+from intphys.generate.geometry import open_container_boxes, quat_to_matrix, quat_y, sample_box_surfaces, transform
 
 
 def test_box_surface_samples_lie_on_a_face():

@@ -4,11 +4,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from intphys.perception.field import (
-    ConditionedField,
-    PositionalEncoding,
-    masked_view_mean,
-)
+from intphys.perception.field import ConditionedField, PositionalEncoding, masked_view_mean
 from intphys.perception.views import SourceViews, encode_views, select_views
 from intphys.shared.cameras import camera_rig
 

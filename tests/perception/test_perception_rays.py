@@ -5,15 +5,7 @@ import open3d as o3d
 import torch
 from omegaconf import OmegaConf
 
-from intphys.shared.cameras import (
-    camera_centres,
-    camera_rig,
-    inside_image,
-    pixel_grid,
-    pixel_rays,
-    project,
-    ray_box,
-)
+from intphys.shared.cameras import camera_centres, camera_rig, inside_image, pixel_grid, pixel_rays, project, ray_box
 
 CAMS = OmegaConf.create({"target_m": [0.0, 0.0, 0.2], "radius_m": 1.0, "elevations_deg": [20, 45, 75],
                          "azimuths_deg": [0, 120, 240], "fov_deg": 50})

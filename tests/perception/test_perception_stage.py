@@ -9,13 +9,7 @@ from omegaconf import open_dict
 
 from intphys.cli import run
 from intphys.generate.synthetic import write_synthetic_dataset
-from intphys.perception.stage import (
-    build_datamodule,
-    build_module,
-    load_trained,
-    perception_dir,
-    perception_key,
-)
+from intphys.perception.stage import build_datamodule, build_module, load_trained, perception_dir, perception_key
 from intphys.points.stage import points_dir, points_key
 from intphys.shared.dataset import DatasetIndex, MissingStageOutput
 from intphys.shared.points_io import read_point_clouds

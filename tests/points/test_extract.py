@@ -9,13 +9,7 @@ from omegaconf import OmegaConf
 from torch import nn
 
 from intphys.perception.views import SourceViews
-from intphys.points.extract import (
-    Grid,
-    PointExtractor,
-    farthest_point_subsample,
-    fps_count,
-    occupancy_from_density,
-)
+from intphys.points.extract import Grid, PointExtractor, farthest_point_subsample, fps_count, occupancy_from_density
 from intphys.shared.cameras import camera_centres, camera_rig, pixel_grid, pixel_rays
 
 CAMS = OmegaConf.create({"target_m": [0.0, 0.0, 0.1], "radius_m": 1.0, "elevations_deg": [20, 45, 20, 45, 20, 75],

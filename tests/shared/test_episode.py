@@ -4,13 +4,7 @@ import h5py
 import numpy as np
 import pytest
 
-from intphys.shared.episode import (
-    CorruptEpisodeError,
-    Episode,
-    read_attrs,
-    read_episode,
-    write_episode,
-)
+from intphys.shared.episode import CorruptEpisodeError, Episode, read_attrs, read_episode, write_episode
 
 
 def tiny_episode(T=3, V=2, H=4, N=5) -> Episode:
