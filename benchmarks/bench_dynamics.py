@@ -263,7 +263,11 @@ def main(argv=None) -> None:
                     help="instead of the table: glibc's defaults against intphys.shared.runtime.keep_freed_memory")
     ap.add_argument("--pairs", type=int, default=3, help="child processes per allocator setting")
     ap.add_argument("--child", choices=["tuned", "untuned"], help=argparse.SUPPRESS)
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run of the table: 300 nodes, 2 repeats (numbers not for quoting)")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.sizes, args.repeats = [300], 2
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.device == "cuda":

@@ -28,9 +28,9 @@ from intphys.shared.episode import write_episode
 SCENES = ("fluid_pour", "fluid_cube_shake", "granular_push")
 
 
-def bench(scenario: str, scale: str, setting: str, episodes: int) -> dict:
+def bench(scenario: str, scale: str, setting: str, episodes: int, engine: str = "genesis") -> dict:
     tmp = Path(tempfile.mkdtemp())
-    cfg = compose_config([f"scenario={scenario}", f"scale={scale}"], tmp)
+    cfg = compose_config([f"scenario={scenario}", f"scale={scale}", f"generate.engine={engine}"], tmp)
     sc, sc_scale = cfg.scenario, cfg.scale
     spec = build_setting(sc, sc_scale, setting)
     engine = make_engine(cfg, spec)
@@ -83,8 +83,14 @@ def main(argv=None) -> None:
     ap.add_argument("--scenes", nargs="+", default=list(SCENES))
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--setting", default="env4")
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run of the table: tiny scale, one scene, one episode, the analytic stand-in "
+                         "instead of Genesis (numbers not for quoting)")
     args = ap.parse_args(argv)
-    rows = [bench(s, k, args.setting, args.episodes) for k in args.scales for s in args.scenes]
+    engine = "genesis"
+    if args.quick:
+        args.scales, args.scenes, args.episodes, engine = ["tiny"], ["granular_push"], 1, "analytic"
+    rows = [bench(s, k, args.setting, args.episodes, engine) for k in args.scales for s in args.scenes]
     print(f"\nmedian of {args.episodes} episodes per row, setting {args.setting}, {rows[0]['views']} views")
     head = ("scene", "scale", "particles", "substeps", "build s", "sim frames/s", "render ms/frame",
             "naive render ms", "speed-up", "MB/episode")

@@ -115,7 +115,7 @@ def bench(scale: str, scene: str, root: Path, frames: int, repeats: int) -> dict
             "ratio": med["naive"] / med["carved"]}
 
 
-def main() -> None:
+def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scales", nargs="+", default=["paper", "small"])
     ap.add_argument("--scenarios", nargs="+", default=list(SCENES))
@@ -123,7 +123,11 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--root", default=None, help="data folder (default: a temporary one)")
-    args = ap.parse_args()
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run: tiny scale, one scene, one frame, one repeat (numbers not for quoting)")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.scales, args.scenarios, args.repeats, args.frames = ["tiny"], ["granular_push"], 1, 1
     torch.set_num_threads(args.threads)
     root = Path(args.root) if args.root else Path(tempfile.mkdtemp(prefix="bench_points_"))
     results = [bench(s, sc, root, args.frames, args.repeats) for s in args.scales for sc in args.scenarios]
