@@ -140,3 +140,15 @@ def test_every_experiment_composes_and_each_swept_value_validates(experiment):
     for key, values in params.items():
         for value in str(values).split(","):
             validate(compose_cfg([f"experiment={experiment}", f"{key}={value.strip()}"]))
+
+
+def test_fps_ratio_factor_per_scene():
+    from intphys.shared.config import fps_ratio
+
+    shake, push = compose_cfg(["scenario=fluid_cube_shake", "scale=small"]), compose_cfg(["scenario=granular_push", "scale=small"])
+    assert fps_ratio(shake.scenario, shake.scale) == pytest.approx(0.4)      # 10 % x 4
+    assert fps_ratio(push.scenario, push.scale) == pytest.approx(0.8)        # 10 % x 8
+    with open_dict(shake):
+        del shake.scale.fps_ratio_factor["fluid_cube_shake"]
+    with pytest.raises(ConfigError, match="scale.fps_ratio_factor.*an entry for scenario 'fluid_cube_shake'"):
+        validate(shake)

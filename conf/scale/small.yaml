@@ -12,10 +12,13 @@ scale:
   # container walls 3-5 cm apart, coarser than the 14 mm liquid they hold.
   shape_points: 384
   grid_resolution_factor: 0.6
-  # x scenario.fps_ratio (FluidPour 5 % -> 40 %, the others 10 % -> 80 %): the 0.6x grid has
-  # about a fifth of the paper's cells, and at 5 % FluidPour kept 13-35 points
-  # with 6.9 neighbours, too few to carry a pour; at 40 %: a few hundred (docs/dynamics.md).
-  fps_ratio_factor: 8.0
+  # x scenario.fps_ratio (FluidPour 5 % -> 40 %, FluidCubeShake 10 % -> 40 %, GranularPush
+  # 10 % -> 80 %): the 0.6x grid has about a fifth of the paper's cells, and at 5 % FluidPour
+  # kept 13-35 points with 6.9 neighbours, too few to carry a pour; at 40 %: a few hundred
+  # (docs/dynamics.md). FluidCubeShake at 80 % had ~240 points a sample, a training step 4x
+  # FluidPour's: 216 steps in 240 s and a validation motion ratio of 0.43; at 40 %: 696 steps,
+  # 0.68-1.27 over the last 10 epochs (docs/evaluation.md).
+  fps_ratio_factor: {fluid_pour: 8.0, fluid_cube_shake: 4.0, granular_push: 8.0}
   gt_max_particles: 300          # particles per episode of the ground-truth-particle baseline
 perception:
   field:

@@ -76,6 +76,10 @@ def validate(cfg: DictConfig) -> None:
     validate_dynamics(cfg.dynamics)
     validate_dynamics_steps(cfg.dynamics, cfg.scale)
     validate_epochs(cfg.dynamics, cfg.scenario)
+    factor = cfg.scale.fps_ratio_factor
+    if isinstance(factor, DictConfig):
+        _require(cfg.scenario.name in factor, "scale.fps_ratio_factor", dict(factor),
+                 f"a number, or a mapping with an entry for scenario {cfg.scenario.name!r}")
 
 
 def validate_dynamics_steps(d: DictConfig, scale: DictConfig) -> None:
@@ -250,8 +254,14 @@ def validate_scale(scale: DictConfig) -> None:
     for key in ("trajectories_per_setting", "frames", "views", "resolution", "shape_points"):
         _positive_int(scale, key)
     _require(scale.frames >= 3, "scale.frames", scale.frames, "an integer >= 3 (velocities need history)")
-    for key in ("particle_count_factor", "substep_factor", "grid_resolution_factor", "fps_ratio_factor"):
+    for key in ("particle_count_factor", "substep_factor", "grid_resolution_factor"):
         _positive_float(scale, key)
+    factor = _get(scale, "fps_ratio_factor")
+    if isinstance(factor, DictConfig):     # one factor per scene
+        for name in factor:
+            _positive_float(factor, name)
+    else:
+        _positive_float(scale, "fps_ratio_factor")
     _require(scale.particle_count_factor <= 1.0, "scale.particle_count_factor", scale.particle_count_factor,
              "a number in (0, 1]")
 
@@ -329,10 +339,13 @@ def grid_voxel_m(sc: DictConfig, scale: DictConfig) -> float:
 
 def fps_ratio(sc: DictConfig, scale: DictConfig) -> float:
     """Share of the read-out points farthest point sampling keeps: the scene's (paper)
-    ratio x the scale's ``fps_ratio_factor``, at most 1. A coarser grid has fewer
+    ratio x the scale's ``fps_ratio_factor`` (a number, or one per scene), at most 1. A coarser grid has fewer
     occupied cells, so a coarse scale keeps a larger share to reach graphs of a few
     hundred nodes (docs/dynamics.md)."""
-    return min(1.0, float(sc.fps_ratio) * float(scale.get("fps_ratio_factor", 1.0)))
+    factor = scale.get("fps_ratio_factor", 1.0)
+    if isinstance(factor, DictConfig):
+        factor = factor[sc.name]
+    return min(1.0, float(sc.fps_ratio) * float(factor))
 
 
 def n_views(scale: DictConfig, sc: DictConfig) -> int:
