@@ -13,14 +13,12 @@ particles thinned by FPS to the same count (the true future). Free material ``fl
 from __future__ import annotations
 
 import argparse
-import os
-from pathlib import Path
 
 import numpy as np
 import torch
 
 from intphys.points.stage import points_dir
-from intphys.shared.compose import compose_config
+from intphys.shared.compose import compose_run_config
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
 from intphys.shared.points_io import read_point_clouds
@@ -37,10 +35,7 @@ def main(argv=None) -> None:
     ap.add_argument("--split", default="train")
     ap.add_argument("--stride", type=int, default=4, help="frames between the compared clouds")
     args = ap.parse_args(argv)
-    cfg = compose_config(args.overrides, output_root=Path.cwd())
-    # The cache `python run.py` uses: paths.cache_dir=..., else $INTPHYS_CACHE, else ./.cache/intphys.
-    given = [a.split("=", 1)[1] for a in args.overrides if a.startswith("paths.cache_dir=")]
-    cfg.paths.cache_dir = given[-1] if given else os.environ.get("INTPHYS_CACHE", str(Path.cwd() / ".cache" / "intphys"))
+    cfg = compose_run_config(args.overrides)
     index = DatasetIndex.from_config(cfg)
     free = [c for c in ("fluid", "granular", "cube") if c in index.classes][0]
     cls = index.classes.index(free)

@@ -10,7 +10,6 @@ cloud (right), coloured by class, from the same viewpoint, plus the first view's
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -21,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from intphys.points.quality import true_points  # noqa: E402
 from intphys.points.stage import points_dir, read_grid
-from intphys.shared.compose import compose_config  # noqa: E402
+from intphys.shared.compose import compose_run_config  # noqa: E402
 from intphys.shared.config import fps_ratio  # noqa: E402
 from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command  # noqa: E402
 from intphys.shared.episode import read_episode  # noqa: E402
@@ -81,10 +80,7 @@ def main(argv: list[str] | None = None) -> None:
             opts[key.split(".", 1)[1]] = a.split("=", 1)[1]
         else:
             rest.append(a)
-    cfg = compose_config(rest, output_root=Path.cwd())
-    # The cache `python run.py` uses: paths.cache_dir=..., else $INTPHYS_CACHE, else ./.cache/intphys.
-    given = [a.split("=", 1)[1] for a in rest if a.startswith("paths.cache_dir=")]
-    cfg.paths.cache_dir = given[-1] if given else os.environ.get("INTPHYS_CACHE", str(Path.cwd() / ".cache" / "intphys"))
+    cfg = compose_run_config(rest)
     out = Path(opts["out"] or f"docs/figures/perception_{cfg.scenario.name}.png")
     print(draw(cfg, out, int(opts["frame"]), opts["split"]))
 

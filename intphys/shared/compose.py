@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
@@ -22,4 +23,17 @@ def compose_config(overrides: list[str] | None = None, output_root: str | Path |
         cfg.paths.cache_dir = str(base / "cache")
         cfg.paths.output_dir = str(base / "out")
         cfg.logger.save_dir = str(base / "out" / "tensorboard")
+    return cfg
+
+
+def compose_run_config(overrides: list[str] | None = None) -> DictConfig:
+    """``conf/config.yaml`` with ``overrides`` for a command that reads what ``python run.py``
+    made (scripts): outputs under the working directory, and the cache ``run.py`` uses:
+    ``paths.cache_dir=...`` if given, else ``$INTPHYS_CACHE``, else ``./.cache/intphys``."""
+    overrides = list(overrides or [])
+    cfg = compose_config(overrides, output_root=Path.cwd())
+    given = [a.split("=", 1)[1] for a in overrides if a.startswith("paths.cache_dir=")]
+    with open_dict(cfg):
+        cfg.paths.cache_dir = given[-1] if given else os.environ.get("INTPHYS_CACHE",
+                                                                     str(Path.cwd() / ".cache" / "intphys"))
     return cfg
