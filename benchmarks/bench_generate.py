@@ -19,7 +19,7 @@ import numpy as np
 
 from intphys.generate.episodes import assemble_episode, make_engine
 from intphys.generate.raycast import MultiViewRenderer, render_opacity
-from intphys.generate.scenes import build_setting, sample_episode
+from intphys.generate.scenes import make_scene
 from intphys.shared.cameras import camera_rig
 from intphys.shared.compose import compose_config
 from intphys.shared.config import n_views
@@ -32,7 +32,8 @@ def bench(scenario: str, scale: str, setting: str, episodes: int, engine: str = 
     tmp = Path(tempfile.mkdtemp())
     cfg = compose_config([f"scenario={scenario}", f"scale={scale}", f"generate.engine={engine}"], tmp)
     sc, sc_scale = cfg.scenario, cfg.scale
-    spec = build_setting(sc, sc_scale, setting)
+    scene = make_scene(sc)
+    spec = scene.build_setting(sc_scale, setting)
     engine = make_engine(cfg, spec)
     res = int(sc_scale.resolution)
     K, E = camera_rig(sc.cameras, n_views(sc_scale, sc), res)
@@ -42,7 +43,7 @@ def bench(scenario: str, scale: str, setting: str, episodes: int, engine: str = 
     fps, render_ms, naive_ms, sizes = [], [], [], []
     for i in range(episodes):
         rng = np.random.default_rng(i)
-        ep = sample_episode(sc, spec, rng, int(sc_scale.frames))
+        ep = scene.sample_episode(spec, rng, int(sc_scale.frames))
         sim = engine.run(ep, settle_frames=int(cfg.generate.settle_frames))
         fps.append(sim.particles.shape[0] / sim.wall_time_s)
         episode, rt = assemble_episode(cfg, spec, ep, sim, renderer, rng)

@@ -14,6 +14,8 @@ import warnings
 import hydra
 from omegaconf import DictConfig
 
+from intphys.evaluate.quantities import QUANTITIES
+from intphys.generate.scenes import make_scene
 from intphys.shared.compose import CONF_DIR
 from intphys.shared.config import ConfigError, validate
 from intphys.shared.dataset import MissingStageOutput
@@ -29,10 +31,11 @@ def run_stage(cfg: DictConfig, stage: str) -> dict:
 
 
 def validate_all(cfg: DictConfig) -> None:
-    """Every key, before any stage runs: the config (``shared.config.validate``) and the
-    names that only a stage's registry knows (the scene quantities of the evaluation)."""
+    """Every key, before any stage runs: the config (``shared.config.validate``), the
+    scene class and its settings (``Scene.validate``), and the names that only a stage's
+    registry knows (the scene quantities of the evaluation)."""
     validate(cfg)
-    from intphys.evaluate.quantities import QUANTITIES
+    make_scene(cfg.scenario).validate()
 
     names = list(cfg.scenario.get("quantities") or [])
     unknown = [n for n in names if n not in QUANTITIES]

@@ -9,6 +9,7 @@ from conftest import compose_cfg
 from hydra.errors import MissingConfigException
 from omegaconf import open_dict
 
+from intphys.cli import validate_all
 from intphys.shared.config import ConfigError, d_min_m, delta_m, grid_extent_m, validate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -48,14 +49,14 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.network.hidden", 0, "dynamics.network.hidden=0"),
     ("dynamics.data.source", "lidar", "dynamics.data.source='lidar'"),
     ("dynamics.data.burn_in", "sometimes", "dynamics.data.burn_in='sometimes'"),
-    ("dynamics.data.input_noise_m", -0.001, "dynamics.data.input_noise_m=-0.001"),
+    ("dynamics.module.input_noise_m", -0.001, "dynamics.module.input_noise_m=-0.001"),
     ("dynamics.loss.d_min_factor", 0.0, "dynamics.loss.d_min_factor=0.0"),
     ("scale.fps_ratio_factor", 0.0, "scale.fps_ratio_factor=0.0"),
     ("dynamics.frame_stride", 0, "dynamics.frame_stride=0"),
     ("dynamics.graph.max_neighbours", 0, "dynamics.graph.max_neighbours=0"),
     ("dynamics.graph.delta_scale", -1.0, "dynamics.graph.delta_scale=-1.0"),
     ("dynamics.loss.emd_weight", -1.0, "dynamics.loss.emd_weight=-1.0"),
-    ("dynamics.loss.spacing", "on", "dynamics.loss.spacing='on'"),
+    ("dynamics.loss.spacing_weight", -1.0, "dynamics.loss.spacing_weight=-1.0"),
     ("dynamics.data.start_stride", 0, "dynamics.data.start_stride=0"),
     ("dynamics.optimizer.lr", 0.0, "dynamics.optimizer.lr=0.0"),
     ("dynamics.max_time_s", -5, "dynamics.max_time_s=-5"),
@@ -71,6 +72,10 @@ def test_unknown_scenario_names_the_available_options():
     ("perception.readout.threshold", 1.0, "perception.readout.threshold=1.0"),
     ("perception.readout.min_views", 0, "perception.readout.min_views=0"),
     ("dynamics.data.horizon", 1000, "dynamics.data.horizon=1000"),
+    ("dynamics.module._target_", "intphys.dynamics.module.NoModule", "dynamics.module._target_='intphys.dynamics.module.NoModule'"),
+    ("perception.data._target_", "nowhere.DataModule", "perception.data._target_='nowhere.DataModule'"),
+    ("scenario.scene._target_", "intphys.generate.scenes.Nope", "scenario.scene._target_='intphys.generate.scenes.Nope'"),
+    ("scenario.settings.env1.water", 0, "scenario.settings.env1.water=0"),
 ])
 def test_bad_value_names_key_and_allowed(key, value, expect):
     cfg = compose_cfg()
@@ -80,7 +85,7 @@ def test_bad_value_names_key_and_allowed(key, value, expect):
             node = node[part]
         node[leaf[-1]] = value
     with pytest.raises(ConfigError) as e:
-        validate(cfg)
+        validate_all(cfg)
     assert expect in str(e.value) and "allowed" in str(e.value)
 
 
@@ -113,20 +118,28 @@ def test_lengths_use_the_scene_unit():
 
 
 def test_scales_keep_the_extrapolate_setting_largest():
-    from intphys.generate.scenes import build_setting
+    from intphys.generate.scenes import make_scene
 
     for scenario in ("fluid_pour", "fluid_cube_shake", "granular_push"):
         cfg = compose_cfg([f"scenario={scenario}", "scale=small"])
-        counts = {s: build_setting(cfg.scenario, cfg.scale, s).particles.n for s in cfg.scenario.settings}
+        scene = make_scene(cfg.scenario)
+        counts = {s: scene.build_setting(cfg.scale, s).particles.n for s in cfg.scenario.settings}
         assert counts["extrapolate"] == max(counts.values()), (scenario, counts)
 
 
-def test_missing_epochs_of_the_scene_fail_at_start_up():
-    cfg = compose_cfg(["scenario=granular_push"])
-    with open_dict(cfg):
-        del cfg.dynamics.epochs["granular_push"]
-    with pytest.raises(ConfigError, match="dynamics.epochs.*an entry for scenario 'granular_push'"):
-        validate(cfg)
+def test_epochs_come_from_the_scale_or_else_the_scene():
+    from intphys.shared.config import dynamics_epochs
+
+    small = compose_cfg(["scenario=granular_push", "scale=small"])
+    assert dynamics_epochs(small.dynamics, small.scenario) == 200
+    paper = compose_cfg(["scenario=granular_push", "scale=paper"])
+    assert dynamics_epochs(paper.dynamics, paper.scenario) == 40
+    with open_dict(paper):
+        del paper.scenario.dynamics_epochs
+    with pytest.raises(ConfigError, match="scenario.dynamics_epochs"):
+        validate(paper)
+    with pytest.raises(ConfigError, match="dynamics.epochs=0"):
+        validate(compose_cfg(["dynamics.epochs=0"]))
 
 
 @pytest.mark.parametrize("experiment", sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")))
@@ -150,5 +163,8 @@ def test_fps_ratio_factor_per_scene():
     assert fps_ratio(push.scenario, push.scale) == pytest.approx(0.8)        # 10 % x 8
     with open_dict(shake):
         del shake.scale.fps_ratio_factor["fluid_cube_shake"]
-    with pytest.raises(ConfigError, match="scale.fps_ratio_factor.*an entry for scenario 'fluid_cube_shake'"):
+    assert fps_ratio(shake.scenario, shake.scale) == pytest.approx(0.8)      # the 'default' entry
+    with open_dict(shake):
+        del shake.scale.fps_ratio_factor["default"]
+    with pytest.raises(ConfigError, match="scale.fps_ratio_factor.*an entry for scenario 'fluid_cube_shake' or 'default'"):
         validate(shake)

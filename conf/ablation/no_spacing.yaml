@@ -4,4 +4,4 @@ ablation:
   name: no_spacing
 dynamics:
   loss:
-    spacing: false
+    spacing_weight: 0.0

@@ -8,19 +8,20 @@
 baseline:
   name: gt_particles
 dynamics:
+  module:
+    observed_history: true
+    # 1 mm per model step: a tenth of the median particle speed (1 cm/frame) at 30 frames/s.
+    input_noise_m: 0.001
   data:
     source: particles
-    observed_history: true
     # A cap of ~300 nodes, the paper's graph size for the fluids: a training step on all
     # 648 small-scale FluidPour particles took 1.3 s against 0.4 s at 300, and 300 reached
     # a validation motion ratio of 1.10 in 4 minutes (docs/dynamics.md).
     max_particles: ${scale.gt_max_particles}
-    # 1 mm/frame: a tenth of the median particle speed (1 cm/frame) at 30 frames/s.
-    input_noise_m: 0.001
     horizon: 2
     burn_in: false              # observed history already gives the true start state
   loss:
     chamfer_weight: 0.0
-    spacing: false
+    spacing_weight: 0.0
     emd_weight: 0.0             # with correspondence the position loss is the whole signal
     position_weight: 1.0

@@ -24,16 +24,24 @@ graph:
 
 loss:
   chamfer_weight: 1.0
-  spacing: true               # the spacing loss (supplement 1.1): pairs closer than d_min
-  spacing_weight: 10.0
+  spacing_weight: 10.0        # the spacing loss (supplement 1.1): pairs closer than d_min; 0 = off
   d_min_factor: 0.5           # d_min = this x the training clouds' median neighbour distance (null: scenario.d_min)
   emd_weight: 0.0             # optional EMD term (exact, linear assignment)
   position_weight: 0.0        # needs correspondence (ground-truth-particle baseline)
 
+# The LightningModule; the stage fills in the simulator, d_min, the loss weights and the
+# optimizer / scheduler factories below.
+module:
+  _target_: intphys.dynamics.module.DynamicsModule
+  observed_history: false     # free points start from observed velocities (needs source=particles)
+  input_noise_m: 0.0          # random-walk noise on observed history in training (m/step)
+  figure_steps: 4             # panels of the validation rollout figure
+
+# The DataModule; the stage fills in the dataset, the clouds' folder, classes, materials,
+# n_history, the shape thinning (graph.shape_spacing x delta), the seed and the frame stride.
 data:
+  _target_: intphys.dynamics.data.PointCloudDataModule
   source: inferred            # inferred | particles (ground-truth-particle baseline)
-  observed_history: false     # free points start from observed velocities (needs particles)
-  input_noise_m: 0.0          # random-walk noise on observed history in training (m/frame)
   horizon: 5                  # training rollout steps
   val_horizon: 10
   start_stride: 1             # spacing of rollout start frames
@@ -52,11 +60,9 @@ scheduler:
   factor: 0.2                 # LR x 0.2 ...
   patience: 3                 # ... after 3 epochs without validation improvement
 
-# Epochs per scene (supplement 2.3); scales may shrink them.
-epochs:
-  fluid_pour: 20
-  fluid_cube_shake: 30
-  granular_push: 40
+# Training epochs; null: the scene's own (scenario.dynamics_epochs, supplement 2.3).
+# A scale may set one number for every scene.
+epochs: null
 max_time_s: null              # optional wall-clock cap on training (Lightning Timer)
 num_threads: null             # torch CPU threads during the stage (null: torch's default)
 eval_horizon: null            # rollout length of the summary's test check (null: whole episode)

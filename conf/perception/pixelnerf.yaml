@@ -30,7 +30,10 @@ renderer:
   chunk_rays: 4096
   n_probe: 128                 # hull probes per ray
 
+# The LightningModule; the stage fills in encoder, field, renderer, the optimizer and
+# scheduler factories, the reference colour and the read-out voxel.
 module:
+  _target_: intphys.perception.module.PerceptionModule
   rgb_weight: 1.0
   mask_weight: 0.1             # opacity vs. mask BCE: a sharp density field (module.py says why)
   occupancy_weight: 0.1        # one-voxel occupancy -> 0 before / 1 behind the surface (module.py)
@@ -50,7 +53,9 @@ scheduler:
   factor: 0.2                  # lr x 0.2 ...
   patience: 3                  # ... after 3 epochs without validation improvement
 
+# The DataModule; the stage fills in the dataset and the seed.
 data:
+  _target_: intphys.perception.data.MultiViewDataModule
   frames_per_batch: 32         # ray batch 1024 x 32 = rays_per_frame x frames_per_batch
   rays_per_frame: 1024
   n_source: 5                  # source views per training item (of V); the read-out uses all

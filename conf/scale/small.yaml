@@ -18,7 +18,7 @@ scale:
   # (docs/dynamics.md). FluidCubeShake at 80 % had ~240 points a sample, a training step 4x
   # FluidPour's: 216 steps in 240 s and a validation motion ratio of 0.43; at 40 %: 696 steps,
   # 0.68-1.27 over the last 10 epochs (docs/evaluation.md).
-  fps_ratio_factor: {fluid_pour: 8.0, fluid_cube_shake: 4.0, granular_push: 8.0}
+  fps_ratio_factor: {default: 8.0, fluid_cube_shake: 4.0}   # per scene; 'default' for the others
   gt_max_particles: 300          # particles per episode of the ground-truth-particle baseline
 perception:
   field:
@@ -77,6 +77,6 @@ dynamics:
   # The wall-clock budget decides (Lightning Timer; the best checkpoint is kept); the
   # epoch cap only bounds a fast machine. 240 s: the ground-truth-particle model reached
   # its validation motion ratio of ~1 within it (docs/dynamics.md, the training curve).
-  epochs: {fluid_pour: 200, fluid_cube_shake: 200, granular_push: 200}
+  epochs: 200
   max_time_s: 240
   num_threads: 2                # hundreds of points per cloud now: the second core pays

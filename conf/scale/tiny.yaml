@@ -45,6 +45,6 @@ dynamics:
     val_horizon: 6
   optimizer:
     lr: 1.0e-3                      # few epochs: a larger step than the paper's 1e-4
-  epochs: {fluid_pour: 3, fluid_cube_shake: 3, granular_push: 3}
+  epochs: 3
   eval_horizon: 8
   num_threads: 1

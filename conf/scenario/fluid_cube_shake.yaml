@@ -1,6 +1,11 @@
 # FluidCubeShake: a container holding liquid and 1-3 floating rigid cubes moves along
 # a smooth random path in the horizontal plane. Cubes and liquid are two-way coupled.
 name: fluid_cube_shake
+# The class that builds its settings and episodes (intphys/generate/scenes/fluid_cube_shake.py).
+scene:
+  _target_: intphys.generate.scenes.FluidCubeShake
+# Dynamics training epochs at scale=paper (supplement 2.3); dynamics.epochs overrides it.
+dynamics_epochs: 30
 unit_m: 0.2                     # metres per paper scene unit (Table 2, delta, d_min)
 materials: [fluid, rigid]
 shapes: [container]

@@ -1,6 +1,11 @@
 # FluidPour: a kinematic "arm" tilts a source container back and forth above a
 # target container and pours liquid into it. Physical facts of the scene only.
 name: fluid_pour
+# The class that builds its settings and episodes (intphys/generate/scenes/fluid_pour.py).
+scene:
+  _target_: intphys.generate.scenes.FluidPour
+# Dynamics training epochs at scale=paper (supplement 2.3); dynamics.epochs overrides it.
+dynamics_epochs: 20
 # Metres per paper scene unit: Table 2's sizes, delta and d_min are multiplied by it.
 # Quantities the paper states in centimetres (arm ranges, point grid extent) are real cm.
 unit_m: 0.2

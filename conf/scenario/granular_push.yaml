@@ -1,6 +1,11 @@
 # GranularPush: a flat pusher, perpendicular to its motion, sweeps a granular pile
 # in straight lines from a random start to a random end point on the table.
 name: granular_push
+# The class that builds its settings and episodes (intphys/generate/scenes/granular_push.py).
+scene:
+  _target_: intphys.generate.scenes.GranularPush
+# Dynamics training epochs at scale=paper (supplement 2.3); dynamics.epochs overrides it.
+dynamics_epochs: 40
 # Metres per paper unit. The paper gives no real-world size for this scene ("we ignore
 # the specific number ... no robot arm as reference"), so its grid extent (6) is read in
 # paper units too: 6 x 0.07 m = 42 cm of table.

@@ -28,12 +28,12 @@ from intphys.shared.pointsets import chamfer_distance, emd, spacing_loss
 
 @dataclass(frozen=True)
 class LossWeights:
-    """Weights of the loss terms; spacing and EMD are switchable (0 = off)."""
+    """Weights of the loss terms, named as in ``dynamics.loss``; 0 switches a term off."""
 
-    chamfer: float = 1.0
-    spacing: float = 10.0
-    emd: float = 0.0
-    position: float = 0.0
+    chamfer_weight: float = 1.0
+    spacing_weight: float = 10.0
+    emd_weight: float = 0.0
+    position_weight: float = 0.0
 
 
 def _mean(xs: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
@@ -66,30 +66,30 @@ def rollout_loss(preds: Sequence[torch.Tensor], kind: torch.Tensor, batch: torch
                 if len(p) == 0 or len(q) == 0:
                     skipped += int(len(p) != len(q))
                     continue
-                if weights.chamfer:
+                if weights.chamfer_weight:
                     per_mat[m].append(chamfer_distance(p, q))
-                if weights.emd:
+                if weights.emd_weight:
                     per_emd[m].append(emd(p, q))
-            if weights.spacing:
+            if weights.spacing_weight:
                 spacing.append(spacing_loss(pred[in_b], d_min))
-        if weights.position and correspondence:
+        if weights.position_weight and correspondence:
             position.append((pred - tgt["pos"]).square().sum(-1).mean() / position_scale ** 2)
     terms: dict[str, torch.Tensor] = {}
     total = like.new_zeros(())
-    if weights.chamfer:
+    if weights.chamfer_weight:
         chamfers = {m: _mean(v, like) for m, v in per_mat.items()}
         terms.update({f"chamfer_{m}": c for m, c in chamfers.items()})
         terms["chamfer"] = sum(chamfers.values(), like.new_zeros(()))
-        total = total + weights.chamfer * terms["chamfer"]
-    if weights.spacing:
+        total = total + weights.chamfer_weight * terms["chamfer"]
+    if weights.spacing_weight:
         terms["spacing"] = _mean(spacing, like)
-        total = total + weights.spacing * terms["spacing"]
-    if weights.emd:
+        total = total + weights.spacing_weight * terms["spacing"]
+    if weights.emd_weight:
         terms["emd"] = sum((_mean(v, like) for v in per_emd.values()), like.new_zeros(()))
-        total = total + weights.emd * terms["emd"]
-    if weights.position and correspondence:
+        total = total + weights.emd_weight * terms["emd"]
+    if weights.position_weight and correspondence:
         terms["position"] = _mean(position, like)
-        total = total + weights.position * terms["position"]
+        total = total + weights.position_weight * terms["position"]
     terms["loss"] = total
     terms["skipped"] = like.new_tensor(float(skipped))
     return terms

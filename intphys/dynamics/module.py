@@ -6,7 +6,7 @@ Glossary: B samples, H rollout steps, N packed free points (batch layout in
 Each step rolls the simulator out over the batch's H frames from all-zero free-point
 history (or observed history for the ground-truth-particle baseline) and applies
 ``rollout_loss``. With observed history, training perturbs the start state with
-random-walk noise (``input_noise``, as learned simulators do): the velocities of the
+random-walk noise (``input_noise_m``, as learned simulators do): the velocities of the
 history get the running sum of n_s independent increments, the start positions their
 total, so the model learns to correct the kind of error its own rollouts make instead
 of meeting it first at test time (docs/dynamics.md). It logs the loss terms, the
@@ -22,12 +22,11 @@ from collections.abc import Mapping
 
 import lightning as L
 import torch
-from hydra.utils import instantiate
 
 from intphys.dynamics.inference import SIMULATOR_KEY
 from intphys.dynamics.losses import LossWeights, rollout_loss
 from intphys.dynamics.physics import ParticleSimulator, StepInfo
-from intphys.shared.training import NonFiniteError
+from intphys.shared.training import NonFiniteError, optimizers
 
 
 def random_walk_noise(pos: torch.Tensor, hist: torch.Tensor, std: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -45,18 +44,20 @@ def random_walk_noise(pos: torch.Tensor, hist: torch.Tensor, std: float) -> tupl
 
 class DynamicsModule(L.LightningModule):
     """Args: simulator; d_min (metres) for the spacing loss; loss: ``LossWeights`` fields;
-    optimizer / scheduler: configs with ``_target_`` (``_partial_``: parameters and the
-    optimizer are filled in here); observed_history: start free points from the batch's
-    observed velocities (needs correspondence); input_noise: standard deviation
-    (metres/frame) of the random-walk noise on the newest history velocity during
-    training (0: off; used only with observed history); figure_steps: panels of the figure."""
+    optimizer / scheduler: ``functools.partial`` factories (Hydra ``_partial_: true``;
+    the parameters and the optimizer are filled in here, as in perception);
+    observed_history: start free points from the batch's observed velocities (needs
+    correspondence); input_noise_m: standard deviation (metres per model step) of the
+    random-walk noise on the newest history velocity during training (0: off; used only
+    with observed history); figure_steps: panels of the validation figure."""
 
-    def __init__(self, simulator: ParticleSimulator, d_min: float, loss: Mapping, optimizer: Mapping,
-                 scheduler: Mapping | None = None, observed_history: bool = False, input_noise: float = 0.0,
+    def __init__(self, simulator: ParticleSimulator, d_min: float, loss: Mapping, optimizer,
+                 scheduler=None, observed_history: bool = False, input_noise_m: float = 0.0,
                  figure_steps: int = 4):
         super().__init__()
         self.simulator = simulator
-        self.save_hyperparameters(ignore=["simulator"])
+        self.save_hyperparameters(ignore=["simulator", "optimizer", "scheduler"])
+        self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.weights = LossWeights(**dict(loss))
         self.d_min = float(d_min)
         self.batch_origin = "origin unknown"
@@ -72,8 +73,8 @@ class DynamicsModule(L.LightningModule):
         """
         sim = self.simulator
         pos, hist = batch["pos"], batch["hist"] if self.hparams.observed_history else None
-        if hist is not None and self.training and self.hparams.input_noise > 0:
-            pos, hist = random_walk_noise(pos, hist, float(self.hparams.input_noise))
+        if hist is not None and self.training and self.hparams.input_noise_m > 0:
+            pos, hist = random_walk_noise(pos, hist, float(self.hparams.input_noise_m))
         state = sim.init_state(pos, batch["kind"], batch["batch"], hist)
         info = StepInfo()
         seq, W = batch["shape_seq"], batch.get("warmup", 0)
@@ -144,14 +145,7 @@ class DynamicsModule(L.LightningModule):
     # ---- optimisation ------------------------------------------------------------------
 
     def configure_optimizers(self):
-        opt_cfg = {k: v for k, v in dict(self.hparams.optimizer).items() if k != "_partial_"}
-        optimizer = instantiate(opt_cfg, params=self.parameters())
-        if not self.hparams.scheduler:
-            return optimizer
-        sch_cfg = {k: v for k, v in dict(self.hparams.scheduler).items() if k != "_partial_"}
-        scheduler = instantiate(sch_cfg, optimizer=optimizer)
-        return {"optimizer": optimizer,
-                "lr_scheduler": {"scheduler": scheduler, "monitor": "val/loss", "interval": "epoch"}}
+        return optimizers(self.parameters(), self.optimizer_factory, self.scheduler_factory)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint[SIMULATOR_KEY] = self.simulator.config

@@ -29,6 +29,7 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
+from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from intphys.dynamics.data import EpisodeClouds, PointCloudDataModule, velocity_scale
@@ -37,7 +38,7 @@ from intphys.dynamics.module import DynamicsModule
 from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.dynamics.probe import RolloutProbe
 from intphys.points import stage as points_stage
-from intphys.shared.config import ConfigError, d_min_m, delta_m
+from intphys.shared.config import ConfigError, d_min_m, delta_m, dynamics_epochs
 from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
 from intphys.shared.keys import config_key
 from intphys.shared.materials import class_materials
@@ -68,28 +69,23 @@ def radius_m(cfg: DictConfig) -> float:
 
 
 def dynamics_key(cfg: DictConfig, source_key: str) -> str:
-    return config_key(cfg.dynamics, radius_m(cfg), d_min_m(cfg.scenario), source_key, cfg.seed)
-
-
-def epochs_for(cfg: DictConfig) -> int:
-    epochs = cfg.dynamics.epochs
-    if cfg.scenario.name not in epochs:
-        raise ConfigError(f"invalid config: dynamics.epochs has no entry for scenario {cfg.scenario.name!r}; "
-                          f"allowed: one of {list(epochs)} or add it")
-    return int(epochs[cfg.scenario.name])
+    """Key of a trained model: its config, delta, d_min, the epochs it trains for (the
+    scene's when ``dynamics.epochs`` is null), its input clouds and the seed."""
+    return config_key(cfg.dynamics, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
+                      source_key, cfg.seed)
 
 
 def build_datamodule(cfg: DictConfig, index: DatasetIndex, clouds_dir: Path | None) -> PointCloudDataModule:
-    d = cfg.dynamics.data
-    if d.observed_history and d.source != "particles":
-        raise ConfigError("invalid config: dynamics.data.observed_history=true needs "
+    """``dynamics.data`` (``_target_``: the DataModule) with what the dataset and the scene give."""
+    d = cfg.dynamics
+    if d.module.observed_history and d.data.source != "particles":
+        raise ConfigError("invalid config: dynamics.module.observed_history=true needs "
                           "dynamics.data.source=particles (inferred clouds have no correspondence)")
-    return PointCloudDataModule(
-        index=index, points_dir=clouds_dir, classes=index.classes, materials=index.materials,
-        n_history=cfg.dynamics.n_history, horizon=d.horizon, val_horizon=d.val_horizon,
-        batch_size=d.batch_size, shape_spacing=cfg.dynamics.graph.shape_spacing * radius_m(cfg),
-        source=d.source, start_stride=d.start_stride, max_particles=d.max_particles,
-        num_workers=d.num_workers, seed=cfg.seed, burn_in=d.burn_in, frame_stride=frame_stride(cfg))
+    # _partial_ first, objects second: instantiate would turn the DatasetIndex into a config.
+    make = instantiate(d.data, _partial_=True)
+    return make(index=index, points_dir=clouds_dir, classes=index.classes, materials=index.materials,
+                n_history=int(d.n_history), shape_spacing=float(d.graph.shape_spacing) * radius_m(cfg),
+                seed=int(cfg.seed), frame_stride=frame_stride(cfg))
 
 
 def frame_stride(cfg: DictConfig) -> int:
@@ -162,15 +158,13 @@ def spacing_threshold(cfg: DictConfig, dm: PointCloudDataModule) -> float:
 
 
 def build_module(cfg: DictConfig, simulator: ParticleSimulator, d_min: float) -> DynamicsModule:
+    """``dynamics.module`` (``_target_``: the LightningModule) with the simulator, d_min,
+    the loss weights (``dynamics.loss``) and the optimizer / scheduler factories."""
     d = cfg.dynamics
-    lw = d.loss
-    loss = {"chamfer": float(lw.chamfer_weight), "spacing": float(lw.spacing_weight) if lw.spacing else 0.0,
-            "emd": float(lw.emd_weight), "position": float(lw.position_weight)}
-    return DynamicsModule(simulator, d_min=d_min, loss=loss,
-                          optimizer=OmegaConf.to_container(d.optimizer, resolve=True),
-                          scheduler=OmegaConf.to_container(d.scheduler, resolve=True) if d.scheduler else None,
-                          observed_history=bool(d.data.observed_history),
-                          input_noise=float(d.data.input_noise_m))
+    loss = {k: float(v) for k, v in d.loss.items() if k.endswith("_weight")}
+    make = instantiate(d.module, _partial_=True)
+    return make(simulator=simulator, d_min=d_min, loss=loss, optimizer=instantiate(d.optimizer),
+                scheduler=instantiate(d.scheduler) if d.scheduler else None)
 
 
 def rollout_probe(index: DatasetIndex, dm: PointCloudDataModule, out_dir: Path) -> RolloutProbe:
@@ -264,7 +258,7 @@ def _run_dynamics(cfg: DictConfig) -> dict:
         from lightning.pytorch.callbacks import Timer
         extra.append(Timer(duration={"seconds": float(cfg.dynamics.max_time_s)}, interval="step"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=epochs_for(cfg), monitor="val/loss",
+    trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=dynamics_epochs(cfg.dynamics, cfg.scenario), monitor="val/loss",
                            extra_callbacks=extra)
     t0 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=None if fast else resume_checkpoint(out_dir))

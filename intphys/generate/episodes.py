@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from intphys.generate.geometry import cube_points, quat_to_matrix, sample_box_surfaces, transform
 from intphys.generate.raycast import MultiViewRenderer, boxes_mesh, render_opacity, spheres_mesh
-from intphys.generate.scenes import SettingSpec, build_setting, sample_episode, shape_poses
+from intphys.generate.scenes import SettingSpec, make_scene, shape_poses
 from intphys.generate.stability import check_episode
 from intphys.shared.cameras import camera_rig
 from intphys.shared.config import n_views
@@ -117,7 +117,7 @@ def assemble_episode(cfg: DictConfig, spec: SettingSpec, ep, sim, renderer: Mult
 
 def container_walls(spec: SettingSpec, episode: Episode) -> list[tuple[np.ndarray, np.ndarray]]:
     """(boxes, poses) of the shapes liquid could leak through (containers)."""
-    return [(s.boxes, episode.shapes[s.name]["pose"]) for s in spec.shapes if "container" in s.name]
+    return [(s.boxes, episode.shapes[s.name]["pose"]) for s in spec.shapes if s.container]
 
 
 def generate_dataset(cfg: DictConfig) -> dict:
@@ -135,9 +135,10 @@ def generate_dataset(cfg: DictConfig) -> dict:
     n_total = len(sc.settings) * int(scale.trajectories_per_setting)
     bar = tqdm(total=n_total, desc=f"generate {sc.name}/{scale.name}", unit="episode")
     t_start = time.perf_counter()
+    scene = make_scene(sc)
     for s_idx, setting in enumerate(sc.settings):
         engine, engine_mult = None, None
-        spec = build_setting(sc, scale, setting, substep_multiplier=gen.substep_multiplier * scale.substep_factor)
+        spec = scene.build_setting(scale, setting, substep_multiplier=gen.substep_multiplier * scale.substep_factor)
         settings_meta[setting] = {"split": sc.settings[setting].split, "params": OmegaConf.to_container(
             sc.settings[setting]), "substeps": spec.substeps, "solver": spec.solver,
             "particles": spec.particles.n, "build_time_s": 0.0}
@@ -156,13 +157,13 @@ def generate_dataset(cfg: DictConfig) -> dict:
             mult = 1.0
             for attempt in range(int(gen.max_retries) + 1):
                 if engine is None or engine_mult != mult:
-                    spec = build_setting(sc, scale, setting,
-                                         substep_multiplier=gen.substep_multiplier * scale.substep_factor * mult)
+                    spec = scene.build_setting(scale, setting,
+                                               substep_multiplier=gen.substep_multiplier * scale.substep_factor * mult)
                     engine, engine_mult = make_engine(cfg, spec), mult
                     settings_meta[setting]["build_time_s"] += engine.build_time_s
                 # The same random stream on every attempt: only the step size changes.
                 rng = np.random.default_rng(episode_seed(int(cfg.seed), s_idx, i))
-                ep = sample_episode(sc, spec, rng, T, speed_factor=float(gen.speed_factor))
+                ep = scene.sample_episode(spec, rng, T, speed_factor=float(gen.speed_factor))
                 sim = engine.run(ep, settle_frames=int(gen.settle_frames))
                 episode, render_time = assemble_episode(cfg, spec, ep, sim, renderer, rng)
                 report = check_episode(sim.particles, spec.dt, spec.bounds, spec.particles.size,

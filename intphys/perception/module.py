@@ -43,6 +43,7 @@ from torchmetrics.image import PeakSignalNoiseRatio
 
 from intphys.perception.hull import MaskHull
 from intphys.perception.views import encode_views
+from intphys.shared.training import optimizers
 
 
 def occupancy_prior(sigma: Tensor, trans_after: Tensor, evaluated: Tensor, voxel: float,
@@ -181,8 +182,4 @@ class PerceptionModule(L.LightningModule):
 
     # ---- optimisation -------------------------------------------------------------------
     def configure_optimizers(self):
-        opt = self.optimizer_factory(params=self.parameters())
-        if self.scheduler_factory is None:
-            return opt
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer=opt),
-                                                   "monitor": self.monitor, "interval": "epoch"}}
+        return optimizers(self.parameters(), self.optimizer_factory, self.scheduler_factory, self.monitor)

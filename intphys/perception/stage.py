@@ -38,8 +38,13 @@ DONE = "done.json"
 # ---- keys and folders -----------------------------------------------------------------
 
 def _perception_cfg(cfg: DictConfig) -> dict:
+    """The perception settings a trained NeRF depends on: not the read-out (points stage),
+    not the class paths of module and data (code, as the generation key leaves out the
+    scene class; adding them kept every trained NeRF's key)."""
     p = OmegaConf.to_container(cfg.perception, resolve=True)
     p.pop("readout", None)
+    for group in ("module", "data"):
+        p[group].pop("_target_", None)
     return p
 
 
@@ -79,20 +84,19 @@ def build_parts(cfg: DictConfig) -> tuple[torch.nn.Module, torch.nn.Module, torc
 
 
 def build_module(cfg: DictConfig, reference_rgb=(0.5, 0.5, 0.5)) -> PerceptionModule:
+    """``perception.module`` (``_target_``) with its parts, optimizer / scheduler factories,
+    the data's mean foreground colour and the read-out voxel."""
     p = cfg.perception
     encoder, field, renderer = build_parts(cfg)
-    return PerceptionModule(encoder, field, renderer, optimizer=instantiate(p.optimizer),
-                            scheduler=instantiate(p.scheduler) if p.get("scheduler") else None,
-                            reference_rgb=reference_rgb, occupancy_voxel=grid_voxel_m(cfg.scenario, cfg.scale), **p.module)
+    make = instantiate(p.module, _partial_=True)     # objects are passed after, not through the config
+    return make(encoder, field, renderer, optimizer=instantiate(p.optimizer),
+                scheduler=instantiate(p.scheduler) if p.get("scheduler") else None,
+                reference_rgb=tuple(reference_rgb), occupancy_voxel=grid_voxel_m(cfg.scenario, cfg.scale))
 
 
 def build_datamodule(cfg: DictConfig, index: DatasetIndex) -> MultiViewDataModule:
-    d = cfg.perception.data
-    return MultiViewDataModule(index, frames_per_batch=d.frames_per_batch, rays_per_frame=d.rays_per_frame,
-                               n_source=d.n_source, fg_fraction=d.fg_fraction,
-                               train_frames_per_epoch=d.train_frames_per_epoch, val_frames=d.val_frames,
-                               val_rays=d.val_rays, frame_stride=d.frame_stride, preload=d.preload,
-                               num_workers=d.num_workers, seed=cfg.seed)
+    """``perception.data`` (``_target_``) on the dataset ``index``."""
+    return instantiate(cfg.perception.data, _partial_=True)(index, seed=int(cfg.seed))
 
 
 # ---- stage: perception ----------------------------------------------------------------

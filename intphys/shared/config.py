@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from hydra.utils import get_class
 from omegaconf import DictConfig
 
 from intphys.shared.stages import STAGE_CHOICES
@@ -78,8 +79,8 @@ def validate(cfg: DictConfig) -> None:
     validate_epochs(cfg.dynamics, cfg.scenario)
     factor = cfg.scale.fps_ratio_factor
     if isinstance(factor, DictConfig):
-        _require(cfg.scenario.name in factor, "scale.fps_ratio_factor", dict(factor),
-                 f"a number, or a mapping with an entry for scenario {cfg.scenario.name!r}")
+        _require(cfg.scenario.name in factor or "default" in factor, "scale.fps_ratio_factor", dict(factor),
+                 f"a number, or a mapping with an entry for scenario {cfg.scenario.name!r} or 'default'")
 
 
 def validate_dynamics_steps(d: DictConfig, scale: DictConfig) -> None:
@@ -149,8 +150,20 @@ def _optimizer(cfg: DictConfig) -> None:
 BACKBONES = ("resnet18", "resnet34")
 
 
+def _target(cfg: DictConfig, key: str = "_target_") -> None:
+    """``_target_`` names an importable class (checked by import path only: no stage is imported here)."""
+    value = _get(cfg, key)
+    try:
+        ok = isinstance(value, str) and isinstance(get_class(value), type)
+    except (ImportError, ValueError, AttributeError):
+        ok = False
+    _require(ok, _path(cfg, key), value, "the import path of a class (module.Class)")
+
+
 def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> None:
     """Every perception key the training and the read-out use (docs/perception.md)."""
+    for group in (p.encoder, p.field, p.renderer, p.module, p.data):
+        _target(group)
     _one_of(p.encoder, "backbone", BACKBONES)
     _positive_int(p.encoder, "n_layers")
     for key in ("width", "n_blocks"):
@@ -199,6 +212,8 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
 
 def validate_dynamics(d: DictConfig) -> None:
     """Every dynamics key the training recipe reads (docs/dynamics.md)."""
+    for group in (d.network, d.module, d.data):
+        _target(group)
     _positive_int(d, "n_history")
     _positive_int(d, "frame_stride")
     _bool(d, "gravity_prior")
@@ -210,12 +225,11 @@ def validate_dynamics(d: DictConfig) -> None:
     _positive_int(g, "max_neighbours")
     for key in ("chamfer_weight", "spacing_weight", "emd_weight", "position_weight"):
         _non_negative_float(d.loss, key)
-    _bool(d.loss, "spacing")
     _optional_positive_float(d.loss, "d_min_factor")
     _one_of(d.data, "source", ("inferred", "particles"))
     _bool(d.data, "burn_in")
-    _bool(d.data, "observed_history")
-    _non_negative_float(d.data, "input_noise_m")
+    _bool(d.module, "observed_history")
+    _non_negative_float(d.module, "input_noise_m")
     _positive_int(d.data, "horizon")
     _optional_positive_int(d.data, "val_horizon")
     for key in ("batch_size", "start_stride"):
@@ -229,10 +243,17 @@ def validate_dynamics(d: DictConfig) -> None:
 
 
 def validate_epochs(d: DictConfig, sc: DictConfig) -> None:
-    """The dynamics epochs of this scene exist (they are keyed by scene name)."""
-    epochs = _get(d, "epochs")
-    _require(sc.name in epochs, "dynamics.epochs", dict(epochs), f"a mapping with an entry for scenario {sc.name!r}")
-    _positive_int(epochs, sc.name)
+    """Dynamics epochs: ``dynamics.epochs`` (one number for every scene) or, when it is
+    null, the scene's own ``scenario.dynamics_epochs``."""
+    if _get(d, "epochs") is None:
+        _positive_int(sc, "dynamics_epochs")
+    else:
+        _positive_int(d, "epochs")
+
+
+def dynamics_epochs(d: DictConfig, sc: DictConfig) -> int:
+    """The epochs dynamics trains for (see ``validate_epochs``)."""
+    return int(sc.dynamics_epochs if d.epochs is None else d.epochs)
 
 
 ENGINES = ("genesis", "analytic")
@@ -284,13 +305,9 @@ def validate_scenario(sc: DictConfig) -> None:
     _one_of(sc.grid, "extent_unit", EXTENT_UNITS)
     _require(len(sc.settings) > 0, "scenario.settings", dict(sc.settings), "at least one setting")
     n_interp = 0
-    for name, s in sc.settings.items():
+    for s in sc.settings.values():       # the scene class checks its own setting keys (Scene.validate)
         _one_of(s, "split", SPLITS)
         n_interp += s.split == "interpolate"
-        for count_key in ("water", "grains", "cubes"):
-            if count_key in s:
-                _require(isinstance(s[count_key], int) and s[count_key] >= (0 if count_key == "cubes" else 1),
-                         f"scenario.settings.{name}.{count_key}", s[count_key], "a positive integer")
     _require(n_interp > 0, "scenario.settings", list(sc.settings), "at least one interpolate setting")
     for name, a in ((sc.get("render") or {}).get("opacity") or {}).items():
         _require(name in list(sc.classes)[1:], f"scenario.render.opacity.{name}", a,
@@ -339,12 +356,12 @@ def grid_voxel_m(sc: DictConfig, scale: DictConfig) -> float:
 
 def fps_ratio(sc: DictConfig, scale: DictConfig) -> float:
     """Share of the read-out points farthest point sampling keeps: the scene's (paper)
-    ratio x the scale's ``fps_ratio_factor`` (a number, or one per scene), at most 1. A coarser grid has fewer
+    ratio x the scale's ``fps_ratio_factor`` (a number, or one per scene with a 'default'), at most 1. A coarser grid has fewer
     occupied cells, so a coarse scale keeps a larger share to reach graphs of a few
     hundred nodes (docs/dynamics.md)."""
     factor = scale.get("fps_ratio_factor", 1.0)
     if isinstance(factor, DictConfig):
-        factor = factor[sc.name]
+        factor = factor[sc.name] if sc.name in factor else factor["default"]
     return min(1.0, float(sc.fps_ratio) * float(factor))
 
 

@@ -32,7 +32,9 @@ class MissingStageOutput(FileNotFoundError):
 
 
 # Scenario entries read only by perception/dynamics/evaluation: changing them must not regenerate data.
-MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities")
+# ``scene`` (the class path) is left out too: the scene's name (in the key) already says which
+# class built the data, and the path moved once without changing a byte of it.
+MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities", "dynamics_epochs", "scene")
 
 
 def generation_key(cfg: DictConfig) -> str:

@@ -79,6 +79,17 @@ def make_trainer(cfg: DictConfig, stage: str, ckpt_dir: Path, max_epochs: int,
                        callbacks=callbacks, default_root_dir=str(ckpt_dir), _convert_="all")
 
 
+def optimizers(parameters, optimizer_factory, scheduler_factory=None, monitor: str = "val/loss"):
+    """``configure_optimizers``'s answer for both trained stages: the optimizer from its
+    ``_partial_`` config (``optimizer_factory(params=...)``) and, when given, the scheduler
+    (``scheduler_factory(optimizer=...)``) stepped once per epoch on ``monitor``."""
+    opt = optimizer_factory(params=parameters)
+    if scheduler_factory is None:
+        return opt
+    return {"optimizer": opt, "lr_scheduler": {"scheduler": scheduler_factory(optimizer=opt), "monitor": monitor,
+                                               "interval": "epoch"}}
+
+
 class CorruptCheckpointError(RuntimeError):
     """A checkpoint file cannot be read; the message names it."""
 

@@ -7,6 +7,8 @@ import pytest
 from intphys.dynamics import stage
 from intphys.shared.config import delta_m
 
+from intphys.shared.config import dynamics_epochs
+
 from .conftest import small_simulator
 
 
@@ -14,21 +16,22 @@ def test_paper_scale_carries_the_supplement_numbers(make_cfg):
     cfg = make_cfg(["scale=paper"])
     d = cfg.dynamics
     assert d.optimizer.lr == 1e-4 and d.scheduler.factor == 0.2 and d.scheduler.patience == 3
-    assert d.data.batch_size == 4 and dict(d.epochs) == {"fluid_pour": 20, "fluid_cube_shake": 30, "granular_push": 40}
+    assert d.data.batch_size == 4 and d.epochs is None     # each scene's own (supplement 2.3)
     assert d.network.hidden == 150 and d.network.encoder_layers == 3
-    assert d.loss.spacing and d.loss.spacing_weight == 10.0
-    for scene, delta in (("fluid_pour", 0.2), ("fluid_cube_shake", 0.15), ("granular_push", 0.15)):
+    assert d.loss.spacing_weight == 10.0 and "spacing" not in d.loss   # one key per switch
+    for scene, delta, epochs in (("fluid_pour", 0.2, 20), ("fluid_cube_shake", 0.15, 30),
+                                 ("granular_push", 0.15, 40)):
         c = make_cfg(["scale=paper", f"scenario={scene}"])
         assert c.scenario.delta == delta and stage.radius_m(c) == pytest.approx(delta * c.scenario.unit_m)
-        assert stage.epochs_for(c) == d.epochs[scene]
+        assert dynamics_epochs(c.dynamics, c.scenario) == epochs
 
 
 def test_ablations_change_the_loss_and_the_radius(make_cfg):
     base = make_cfg([])
     sim = small_simulator()
-    assert stage.build_module(base, sim, 0.01).weights.spacing == 10.0
-    assert stage.build_module(make_cfg(["ablation=no_spacing"]), sim, 0.01).weights.spacing == 0.0
-    assert stage.build_module(make_cfg(["ablation=emd"]), sim, 0.01).weights.emd == 1.0
+    assert stage.build_module(base, sim, 0.01).weights.spacing_weight == 10.0
+    assert stage.build_module(make_cfg(["ablation=no_spacing"]), sim, 0.01).weights.spacing_weight == 0.0
+    assert stage.build_module(make_cfg(["ablation=emd"]), sim, 0.01).weights.emd_weight == 1.0
     # The ablations scale whatever delta the scale uses (tiny doubles the paper's).
     own = stage.radius_m(base)
     assert own == pytest.approx(base.dynamics.graph.scale_delta_factor * delta_m(base.scenario))
@@ -40,15 +43,17 @@ def test_ablations_change_the_loss_and_the_radius(make_cfg):
 
 def test_gt_particle_baseline_switches_the_data(make_cfg):
     cfg = make_cfg(["baseline=gt_particles"])
-    d = cfg.dynamics.data
-    assert d.source == "particles" and d.observed_history and not d.burn_in
-    w = stage.build_module(cfg, small_simulator(), 0.01).weights
-    assert w.position == 1.0 and w.spacing == 0.0
+    d = cfg.dynamics
+    assert d.data.source == "particles" and d.module.observed_history and not d.data.burn_in
+    module = stage.build_module(cfg, small_simulator(), 0.01)
+    assert module.hparams.observed_history and module.hparams.input_noise_m == pytest.approx(0.001)
+    w = module.weights
+    assert w.position_weight == 1.0 and w.spacing_weight == 0.0
 
 
 def test_observed_history_needs_particles(make_cfg):
     from intphys.shared.config import ConfigError
 
-    cfg = make_cfg(["dynamics.data.observed_history=true"])
+    cfg = make_cfg(["dynamics.module.observed_history=true"])
     with pytest.raises(ConfigError, match="source=particles"):
         stage.build_datamodule(cfg, None, None)

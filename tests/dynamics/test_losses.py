@@ -22,7 +22,7 @@ BATCH = torch.tensor([0, 0, 1])
 def test_chamfer_is_per_material_and_per_sample():
     # Targets: sample 0 fluid at x=0.3 (so its rigid target at x=1 is 0 away); sample 1 fluid at 5.5.
     tgt = target([[0.3, 0, 0], [1.0, 0, 0], [5.5, 0, 0]], [0, 1, 0], [0, 0, 1])
-    w = LossWeights(chamfer=1.0, spacing=0.0)
+    w = LossWeights(chamfer_weight=1.0, spacing_weight=0.0)
     t = rollout_loss([PRED], KIND, BATCH, [tgt], 2, ["fluid", "rigid"], w, d_min=0.0)
     # Fluid: mean over the two samples of 0.3 and 0.5 (mixing samples would pair 0.3 with 5.0).
     assert t["chamfer_fluid"].item() == pytest.approx(0.4)
@@ -33,7 +33,7 @@ def test_chamfer_is_per_material_and_per_sample():
 
 def test_one_sided_terms_are_skipped_and_counted():
     tgt = target([[0.3, 0, 0], [5.5, 0, 0]], [0, 0], [0, 1])    # no rigid target: the perception missed the cube
-    t = rollout_loss([PRED], KIND, BATCH, [tgt], 2, ["fluid", "rigid"], LossWeights(spacing=0.0), d_min=0.0)
+    t = rollout_loss([PRED], KIND, BATCH, [tgt], 2, ["fluid", "rigid"], LossWeights(spacing_weight=0.0), d_min=0.0)
     assert t["skipped"].item() == 1 and t["chamfer_rigid"].item() == 0.0
     assert t["chamfer_fluid"].item() == pytest.approx(0.4)
 
@@ -42,7 +42,7 @@ def test_weights_scale_their_terms_and_steps_average():
     tgt = target([[0.3, 0, 0], [1.0, 0, 0], [5.5, 0, 0]], [0, 1, 0], [0, 0, 1])
     close = PRED.clone()
     close[1] = torch.tensor([0.05, 0, 0])        # sample 0's two points 5 cm apart: spacing with d_min 0.1
-    w = LossWeights(chamfer=2.0, spacing=3.0, emd=0.5)
+    w = LossWeights(chamfer_weight=2.0, spacing_weight=3.0, emd_weight=0.5)
     t = rollout_loss([PRED, close], KIND, BATCH, [tgt, tgt], 2, ["fluid", "rigid"], w, d_min=0.1)
     # spacing per cloud = mean over points of sum relu(d_min - d): sample 0 step 2: (0.05 + 0.05) / 2.
     assert t["spacing"].item() == pytest.approx(0.05 / 4)     # mean over 2 steps x 2 samples
@@ -55,7 +55,7 @@ def test_weights_scale_their_terms_and_steps_average():
 
 def test_position_term_needs_correspondence_and_uses_the_acceleration_unit():
     tgt = target([[0.0, 0, 0.2], [1.0, 0, 0], [5.0, 0, 0]], [0, 1, 0], [0, 0, 1])
-    w = LossWeights(chamfer=0.0, spacing=0.0, position=1.0)
+    w = LossWeights(chamfer_weight=0.0, spacing_weight=0.0, position_weight=1.0)
     t = rollout_loss([PRED], KIND, BATCH, [tgt], 2, ["fluid", "rigid"], w, d_min=0.0, correspondence=True,
                      position_scale=0.1)
     assert t["position"].item() == pytest.approx((0.2 ** 2 / 3) / 0.1 ** 2)   # mean squared error / scale^2

@@ -24,7 +24,7 @@ from intphys.generate.synthetic import write_synthetic_dataset
 from intphys.shared.compose import compose_config
 
 cfg = compose_config(["scale=tiny", "scenario=granular_push", "baseline=gt_particles", "stage=dynamics",
-                      "dynamics.epochs.granular_push=%d", "logger=none"], sys.argv[1])
+                      "dynamics.epochs=%d", "logger=none"], sys.argv[1])
 with open_dict(cfg):
     cfg.trainer.enable_progress_bar = False
 write_synthetic_dataset(cfg)

@@ -48,7 +48,7 @@ def test_fast_dev_run(synthetic, scene):
 
 @pytest.mark.parametrize("scene", SCENES)
 def test_short_run_writes_checkpoint_events_and_reuses_them(synthetic, scene):
-    cfg = synthetic(scene, [f"dynamics.epochs.{scene}=1"])
+    cfg = synthetic(scene, ["dynamics.epochs=1"])
     summary = stage.run(cfg)
     ckpt = summary["checkpoint"]
     assert ckpt and ckpt.endswith(".ckpt")
@@ -105,7 +105,7 @@ def test_copy_last_baseline_trains_nothing(synthetic):
 def test_learned_dynamics_beats_copy_last(toy_dataset, monkeypatch):
     """Tiny toy data (a plate drags a blob): the trained model's test rollouts are closer
     to the clouds than copying the last frame."""
-    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.epochs.fluid_pour=4", "dynamics.data.horizon=4"],
+    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.epochs=4", "dynamics.data.horizon=4"],
                               T=24, splits={"train": 8, "val": 1, "test": 2})
     monkeypatch.setattr(stage, "points_dir", lambda _cfg: points)
     summary = stage.run(cfg)

@@ -12,7 +12,7 @@ from omegaconf import open_dict
 
 from intphys.generate.engine import GenesisSetting
 from intphys.generate.episodes import container_walls, generate_dataset
-from intphys.generate.scenes import build_setting, sample_episode
+from intphys.generate.scenes import make_scene
 from intphys.generate.stability import check_episode
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
@@ -72,11 +72,11 @@ def test_same_seed_same_arrays():
     ``scene.reset()`` keeps the SPH neighbour order of the previous run; see
     docs/simulation.md.)"""
     cfg = compose_cfg(["scenario=fluid_cube_shake"])
-    spec = build_setting(cfg.scenario, cfg.scale, "env3")
+    spec = make_scene(cfg.scenario).build_setting(cfg.scale, "env3")
     runs = []
     for _ in range(2):
         engine = GenesisSetting(spec)
-        ep = sample_episode(cfg.scenario, spec, np.random.default_rng(11), 8)
+        ep = make_scene(cfg.scenario).sample_episode(spec, np.random.default_rng(11), 8)
         runs.append(engine.run(ep, settle_frames=2))
     np.testing.assert_array_equal(runs[0].particles, runs[1].particles)
     np.testing.assert_array_equal(runs[0].cube_pos, runs[1].cube_pos)
@@ -99,7 +99,7 @@ def test_stiff_variants_pass_the_checks_or_fail_clearly(tmp_path, scenario, vari
     ds = DatasetIndex.from_config(cfg)
     for path in ds.episode_paths("extrapolate"):
         ep = read_episode(path, images=False)
-        spec = build_setting(cfg.scenario, cfg.scale, "extrapolate")
+        spec = make_scene(cfg.scenario).build_setting(cfg.scale, "extrapolate")
         r = check_episode(ep.positions[:, ep.class_id == spec.particles.class_id], spec.dt, spec.bounds,
                           spec.particles.size, container_walls(spec, ep), cfg.generate.checks, spec.particles.n)
         assert r.ok, r.reason
