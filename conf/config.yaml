@@ -15,7 +15,8 @@ defaults:
 
 # generate | perception | points | dynamics | evaluate | all
 stage: all
-seed: 0
+seed: 0              # models: perception and dynamics training, particle subsets (sweep it for mean +- std)
+data_seed: 0         # the generated episodes and their splits: one dataset for every model seed
 device: cpu          # cpu | cuda | auto
 
 # Data generation (stage=generate).

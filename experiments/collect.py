@@ -1,11 +1,18 @@
-"""Collect a Hydra multirun into one table and the error-against-run-time plot.
+"""Collect a Hydra multirun into its tables and plots: mean +- std over seeds.
 
-    python -m experiments.collect multirun/fluid_pour/small/2026-12-13_20-00-00 [--out DIR]
+    python -m experiments.collect multirun/paper_table/small/2026-12-16_10-00-00 [--out DIR]
 
-Reads every job's ``eval/metrics.json`` and ``.hydra/overrides.yaml``; writes
-``tradeoff.md`` (one row per job and split), ``tradeoff.csv`` and, per scene in the
-sweep, ``tradeoff_<scenario>.png`` (error against learned run time per step, one point
-per job and split; the engine's time per frame as a reference line).
+Reads every finished job's ``eval/metrics.json`` and ``.hydra/overrides.yaml``. Jobs that
+differ only in ``seed`` are one group; each (group, method, split) row gives the mean and
+the standard deviation over its seeds (``n``) of the rollout Chamfer, the late-third
+Chamfer, the motion ratio per material, the scene quantities' last-frame error and the
+learned model's run time per step. Writes, under ``--out`` (default: the multirun folder):
+
+- ``table.md`` / ``table.csv``: the grouped rows (what experiments/README.md shows);
+- ``jobs.csv``: one row per job, method and split (the numbers the means come from);
+- ``late_chamfer_<scenario>.png``: late Chamfer per group and method, error bars = std;
+- ``tradeoff_<scenario>.png``: error against run time per step, one point per group and
+  split (the engine's time per frame as a reference line).
 """
 
 from __future__ import annotations
@@ -13,11 +20,21 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
+from collections import defaultdict
 from pathlib import Path
 
-import yaml
+import matplotlib
 
-from intphys.evaluate.plots import error_vs_runtime
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import yaml  # noqa: E402
+
+from experiments.results_table import rows as run_rows  # noqa: E402
+from intphys.evaluate.plots import error_vs_runtime  # noqa: E402
+
+# Overrides that name what a row already shows (its scene and method) or what is averaged.
+NOT_A_SETTING = ("seed", "scenario", "baseline")
 
 
 def _job_order(metrics_path: Path):
@@ -27,34 +44,117 @@ def _job_order(metrics_path: Path):
 
 
 def load_jobs(root: Path) -> list[dict]:
+    """One dict per finished job: ``job`` (folder name), ``overrides`` (key -> value) and ``metrics``."""
     jobs = []
     for metrics_path in sorted(root.glob("*/eval/metrics.json"), key=_job_order):
         job = metrics_path.parent.parent
         ov_path = job / ".hydra" / "overrides.yaml"
         overrides = yaml.safe_load(ov_path.read_text()) if ov_path.exists() else []
-        m = json.loads(metrics_path.read_text())
-        for split, v in m["methods"]["learned"].items():
-            if v.get("chamfer_mean") is None:
-                continue
-            jobs.append({"job": job.name, "overrides": " ".join(overrides), "split": split,
-                         "chamfer": v["chamfer_mean"], "emd": v["emd_mean"],
-                         "time_per_step_s": v["time_per_step_s"],
-                         "copy_last": m["methods"]["copy_last"][split]["chamfer_mean"],
-                         "avg_neighbours": m.get("avg_neighbours"),
-                         "points_per_frame_s": m["timings"].get("points_per_frame_s"),
-                         "engine_per_frame_s": m["timings"].get("engine_per_frame_s"),
-                         "scenario": m["scenario"]})
+        parsed = dict(o.lstrip("+").split("=", 1) for o in overrides or [] if "=" in o)
+        jobs.append({"job": job.name, "overrides": parsed, "metrics": json.loads(metrics_path.read_text())})
     return jobs
 
 
-def point_labels(jobs: list[dict]) -> list[str]:
-    """Per job, the overrides that differ between the jobs, short: ``delta_scale=2.0 steps=1``
-    (the job number when nothing differs)."""
-    parsed = [dict(o.split("=", 1) for o in j["overrides"].split() if "=" in o) for j in jobs]
-    keys = sorted({k for p in parsed for k in p})
-    varying = [k for k in keys if len({p.get(k) for p in parsed}) > 1]
-    return [" ".join(f"{k.split('.')[-1]}={p.get(k, '-')}" for k in varying) or f"job {j['job']}"
-            for p, j in zip(parsed, jobs)]
+def setting_label(overrides: dict) -> str:
+    """What a job sets besides its scene, method and seed: ``ablation=no_spacing`` ('default')."""
+    return " ".join(f"{k}={v}" for k, v in sorted(overrides.items()) if k not in NOT_A_SETTING) or "default"
+
+
+def job_rows(jobs: list[dict]) -> list[dict]:
+    """One flat row per job, method and split (``learned`` named after the job's model)."""
+    out = []
+    for j in jobs:
+        m = j["metrics"]
+        seed = m.get("seed", j["overrides"].get("seed", 0))
+        for r in run_rows(m):
+            if "bf16" in r["method"]:
+                continue                      # the bf16 rollout is a speed column, not a method
+            method_key = "learned" if not r["method"].startswith("copy_last") else "copy_last"
+            v = m["methods"][method_key][r["split"]]
+            flat = {"job": j["job"], "scenario": r["scenario"], "setting": setting_label(j["overrides"]),
+                    "method": r["method"], "split": r["split"], "seed": seed, "chamfer": r["chamfer"],
+                    "late_chamfer": r["late_chamfer"], "time_per_step_s": v.get("time_per_step_s")}
+            flat.update({f"motion_ratio.{k}": x for k, x in r["motion_ratio"].items()})
+            flat.update({f"{k}_last_error": x for k, x in r["quantities"].items()})
+            flat["engine_per_frame_s"] = (m.get("timings") or {}).get("engine_per_frame_s")
+            out.append(flat)
+    return out
+
+
+def _mean_std(values: list[float]) -> tuple[float | None, float | None]:
+    xs = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    if not xs:
+        return None, None
+    mean = sum(xs) / len(xs)
+    std = math.sqrt(sum((x - mean) ** 2 for x in xs) / (len(xs) - 1)) if len(xs) > 1 else 0.0
+    return mean, std
+
+
+def group_rows(rows: list[dict]) -> list[dict]:
+    """Rows of the same scene, setting, method and split averaged over their seeds:
+    each metric ``k`` becomes ``k`` (mean) and ``k_std`` (sample std; 0 for one seed)."""
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in rows:
+        groups[(r["scenario"], r["setting"], r["method"], r["split"])].append(r)
+    skip = {"job", "scenario", "setting", "method", "split", "seed"}
+    out = []
+    for (scenario, setting, method, split), rs in groups.items():
+        g = {"scenario": scenario, "setting": setting, "method": method, "split": split,
+             "n": len(rs), "seeds": " ".join(str(r["seed"]) for r in rs)}
+        for k in dict.fromkeys(k for r in rs for k in r if k not in skip):
+            g[k], g[f"{k}_std"] = _mean_std([r.get(k) for r in rs])
+        out.append(g)
+    return out
+
+
+def _pm(g: dict, key: str, fmt: str = ".4f") -> str:
+    mean, std = g.get(key), g.get(f"{key}_std")
+    if mean is None:
+        return "-"
+    return format(mean, fmt) + ("" if g["n"] < 2 else f" ± {format(std, fmt)}")
+
+
+def markdown(groups: list[dict]) -> str:
+    motion = sorted({k for g in groups for k in g if k.startswith("motion_ratio.") and not k.endswith("_std")})
+    quants = sorted({k for g in groups for k in g if k.endswith("_last_error")})
+    head = ["scene", "setting", "method", "split", "n", "Chamfer", "late Chamfer",
+            *[f"motion {k.split('.', 1)[1]}" for k in motion], *[k.replace("_last_error", "") for k in quants],
+            "s / step"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for g in groups:
+        cells = [g["scenario"], g["setting"], g["method"], g["split"], str(g["n"]), _pm(g, "chamfer"),
+                 _pm(g, "late_chamfer"), *[_pm(g, k, ".2f") for k in motion], *[_pm(g, k, ".3f") for k in quants],
+                 "-" if g.get("time_per_step_s") is None or g["method"].startswith("copy_last")
+                 else format(g["time_per_step_s"], ".4f")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def late_chamfer_plot(groups: list[dict], scenario: str, path: Path) -> None:
+    """Bars of late Chamfer (mean, std error bars) per setting and method, one panel per split."""
+    mine = [g for g in groups if g["scenario"] == scenario and g.get("late_chamfer") is not None]
+    splits = list(dict.fromkeys(g["split"] for g in mine))
+    fig, axes = plt.subplots(1, len(splits), figsize=(4.5 * len(splits), 3.8), dpi=100, squeeze=False)
+    for ax, split in zip(axes[0], splits):
+        gs = [g for g in mine if g["split"] == split]
+        labels = [g["method"] if g["setting"] == "default" else f"{g['method']}\n{g['setting']}" for g in gs]
+        ax.bar(range(len(gs)), [g["late_chamfer"] for g in gs], yerr=[g["late_chamfer_std"] for g in gs],
+               capsize=3, color=["0.6" if g["method"].startswith("copy_last") else "C0" for g in gs])
+        ax.set_xticks(range(len(gs)), labels, rotation=35, ha="right", fontsize=7)
+        ax.set_title(f"{scenario}, {split}")
+        ax.set_ylabel("late-third Chamfer (m)")
+        ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def main(argv=None) -> None:
@@ -67,29 +167,27 @@ def main(argv=None) -> None:
     if not jobs:
         raise SystemExit(f"no finished jobs (*/eval/metrics.json) under {args.multirun_dir}")
     out.mkdir(parents=True, exist_ok=True)
-    keys = list(jobs[0])
-    with open(out / "tradeoff.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(jobs)
-    lines = ["| job | overrides | split | Chamfer | EMD | copy-last | s / step | neighbours |",
-             "|---|---|---|---|---|---|---|---|"]
-    for j in jobs:
-        nb = "-" if j["avg_neighbours"] is None else f"{j['avg_neighbours']:.1f}"
-        lines.append(f"| {j['job']} | {j['overrides']} | {j['split']} | {j['chamfer']:.4f} | {j['emd']:.4f} | "
-                     f"{j['copy_last']:.4f} | {j['time_per_step_s']:.5f} | {nb} |")
-    (out / "tradeoff.md").write_text("\n".join(lines) + "\n")
+    rows = job_rows(jobs)
+    groups = group_rows(rows)
+    write_csv(out / "jobs.csv", rows)
+    write_csv(out / "table.csv", groups)
+    text = markdown(groups)
+    (out / "table.md").write_text(text + "\n")
     plots = []
-    for scenario in sorted({j["scenario"] for j in jobs}):
-        mine = [j for j in jobs if j["scenario"] == scenario]
-        engine = next((j["engine_per_frame_s"] for j in mine if j["engine_per_frame_s"]), None)
-        names = point_labels(mine)
-        pts = [{"label": f"{names[i]} {j['split'][:5]}", "time_s": j["time_per_step_s"], "error": j["chamfer"]}
-               for i, j in enumerate(mine)]
-        plots.append(out / f"tradeoff_{scenario}.png")
-        error_vs_runtime(pts, f"{scenario}: error against run time", plots[-1], engine)
-    print("\n".join(lines))
-    print(f"\nwrote {out / 'tradeoff.md'}, {out / 'tradeoff.csv'}, " + ", ".join(map(str, plots)))
+    for scenario in dict.fromkeys(g["scenario"] for g in groups):
+        plots.append(out / f"late_chamfer_{scenario}.png")
+        late_chamfer_plot(groups, scenario, plots[-1])
+        learned = [g for g in groups if g["scenario"] == scenario and not g["method"].startswith("copy_last")
+                   and g.get("time_per_step_s") and g.get("chamfer") is not None]
+        if learned:
+            engine = next((g["engine_per_frame_s"] for g in learned if g.get("engine_per_frame_s")), None)
+            pts = [{"label": f"{g['method']} {g['setting'] if g['setting'] != 'default' else ''} {g['split'][:5]}",
+                    "time_s": g["time_per_step_s"], "error": g["chamfer"]} for g in learned]
+            plots.append(out / f"tradeoff_{scenario}.png")
+            error_vs_runtime(pts, f"{scenario}: error against run time", plots[-1], engine)
+    print(text)
+    print(f"\n{len(jobs)} jobs; wrote {out / 'table.md'}, {out / 'table.csv'}, {out / 'jobs.csv'}, "
+          + ", ".join(map(str, plots)))
 
 
 if __name__ == "__main__":

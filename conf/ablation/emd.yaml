@@ -1,5 +1,6 @@
 # @package _global_
-# Chamfer + spacing + an exact EMD term (weight 1), as RoboCraft trains on point clouds.
+# Chamfer + spacing + an exact EMD term (weight 1), as RoboCraft trains on point clouds
+# (the small scale already adds it: there this ablation equals the default; see emd_only).
 ablation:
   name: emd
 dynamics:

@@ -4,6 +4,7 @@
 # (paper units x unit_m); normalisation statistics from the training data.
 name: dpi
 n_history: 3                  # n_s: velocities per node (shape points carry theirs)
+shape_velocities: true        # momentum passing: shape points carry their velocities (false: the no_momentum ablation)
 gravity_prior: false          # add the known gravity to the predicted acceleration (physics.py)
 frame_stride: 1               # s: episode frames one model step spans (frames 0, s, 2s, ... are used)
 

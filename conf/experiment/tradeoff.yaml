@@ -1,8 +1,11 @@
 # @package _global_
 # Error against run time (the user's request): sweep the knobs that trade accuracy for
-# speed. python run.py -m experiment=tradeoff [scenario=...]
-# then: python -m experiments.collect multirun/<scenario>/<scale>/<time>
+# speed, one seed (each point is a setting, not a repeat).
+#   python run.py -m experiment=tradeoff [scenario=...]
+#   python -m experiments.collect multirun/tradeoff/small/<time>
 hydra:
+  sweep:
+    dir: multirun/tradeoff/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
   sweeper:
     params:
       dynamics.graph.delta_scale: 0.75,1.0,1.5

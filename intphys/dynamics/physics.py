@@ -110,6 +110,9 @@ class ParticleSimulator(nn.Module):
         frame_stride: the episode frames one step spans (1: every frame); the caller
             feeds shapes at frames 0, s, 2s, ... and reads predictions at those frames.
             ``vel_scale`` and ``acc_scale`` are per step.
+        shape_velocities: shape points carry their velocities (momentum passing). False
+            zeroes them (the no-momentum ablation): shapes still send edges, with
+            positions and type only, so motion reaches the matter by contact alone.
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
     can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
     also buffers.
@@ -119,7 +122,8 @@ class ParticleSimulator(nn.Module):
                  max_neighbours: int, network: Mapping, vel_scale: float, acc_scale: float,
                  bounds: Sequence[Sequence[float]],
                  rigid_link_radius: float | None = None, shape_spacing: float | None = None,
-                 feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1):
+                 feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1,
+                 shape_velocities: bool = True):
         super().__init__()
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
@@ -132,10 +136,12 @@ class ParticleSimulator(nn.Module):
             "feature_clip": float(feature_clip),
             "gravity": None if gravity is None else [float(g) for g in gravity],
             "frame_stride": int(frame_stride),
+            "shape_velocities": bool(shape_velocities),
         }
         if int(frame_stride) < 1:
             raise ValueError(f"frame_stride={frame_stride}; allowed: an integer >= 1")
         self.frame_stride = int(frame_stride)
+        self.shape_velocities = bool(shape_velocities)
         self.materials = list(materials)
         self.n_history = int(n_history)
         self.max_neighbours = int(max_neighbours)
@@ -223,6 +229,8 @@ class ParticleSimulator(nn.Module):
         send, used = self._keep_sending_shapes(graph.send, N, shape_window.shape[1])
         window = shape_window[:, used]
         shape_hist = (window[1:] - window[:-1]).permute(1, 0, 2) / self.vel_scale   # (S', n_s, 3)
+        if not self.shape_velocities:
+            shape_hist = torch.zeros_like(shape_hist)
         types = torch.cat([state.kind, state.kind.new_full((len(used),), self.shape_type)])
         pos_all = torch.cat([state.pos, window[-2]])
         x_v = self.node_features(torch.cat([state.hist, shape_hist]), types)

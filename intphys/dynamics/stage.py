@@ -43,7 +43,7 @@ from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_comman
 from intphys.shared.keys import config_key
 from intphys.shared.materials import class_materials
 from intphys.shared.pointsets import chamfer_distance
-from intphys.shared.training import make_trainer, resume_checkpoint
+from intphys.shared.training import fast_dev_run_suffix, make_trainer, resume_checkpoint, save_fast_dev_run
 
 log = logging.getLogger("intphys.dynamics")
 STAGE = "dynamics"
@@ -72,7 +72,7 @@ def dynamics_key(cfg: DictConfig, source_key: str) -> str:
     """Key of a trained model: its config, delta, d_min, the epochs it trains for (the
     scene's when ``dynamics.epochs`` is null), its input clouds and the seed."""
     return config_key(cfg.dynamics, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
-                      source_key, cfg.seed)
+                      source_key, cfg.seed) + fast_dev_run_suffix(cfg)
 
 
 def build_datamodule(cfg: DictConfig, index: DatasetIndex, clouds_dir: Path | None) -> PointCloudDataModule:
@@ -126,7 +126,7 @@ def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> P
         bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
         rigid_link_radius=g.rigid_link_radius * radius, shape_spacing=g.shape_spacing * radius,
         feature_clip=g.feature_clip, gravity=[0.0, 0.0, -1.0] if d.gravity_prior else None,
-        frame_stride=frame_stride(cfg))
+        frame_stride=frame_stride(cfg), shape_velocities=bool(d.shape_velocities))
 
 
 def median_spacing(episodes: Sequence[EpisodeClouds], max_frames: int = 64) -> float | None:
@@ -273,8 +273,9 @@ def _run_dynamics(cfg: DictConfig) -> dict:
     log.info("dynamics: %.1f s, average neighbours %.1f, val loss %s", train_time,
              summary["avg_neighbours"] or 0.0, summary["val_loss"])
     if fast:
-        return summary
-    best = trainer.checkpoint_callback.best_model_path or str(out_dir / "last.ckpt")
+        best = save_fast_dev_run(trainer, out_dir)
+    else:
+        best = trainer.checkpoint_callback.best_model_path or str(out_dir / "last.ckpt")
     summary["checkpoint"] = best
     summary.update(check_against_copy_last(load_dynamics(best), dm, cfg.dynamics.eval_horizon))
     write_json_atomic(summary_path, summary)

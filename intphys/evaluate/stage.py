@@ -238,6 +238,7 @@ def run(cfg: DictConfig) -> dict:
                # What "learned" is in this run: the model from inferred clouds, or a baseline
                # (gt_particles: the same model trained on the simulator's particles).
                "model": cfg.baseline.name if cfg.baseline.name != "none" else "learned",
+               "ablation": cfg.ablation.name, "seed": int(cfg.seed), "data_seed": int(cfg.data_seed),
                "source": cfg.dynamics.data.source,
                "frame_stride": st.stride,   # steps, curves and videos are every s-th frame
                "perception_chamfer": perception_err, "perception_floor": floors,

@@ -47,7 +47,7 @@ def make_engine(cfg: DictConfig, spec: SettingSpec):
     from intphys.generate.engine import GenesisSetting
 
     device = "cuda" if cfg.device in ("cuda", "auto") and _cuda() else "cpu"
-    return GenesisSetting(spec, device=device, seed=int(cfg.seed))
+    return GenesisSetting(spec, device=device, seed=int(cfg.data_seed))
 
 
 def _cuda() -> bool:
@@ -162,7 +162,7 @@ def generate_dataset(cfg: DictConfig) -> dict:
                     engine, engine_mult = make_engine(cfg, spec), mult
                     settings_meta[setting]["build_time_s"] += engine.build_time_s
                 # The same random stream on every attempt: only the step size changes.
-                rng = np.random.default_rng(episode_seed(int(cfg.seed), s_idx, i))
+                rng = np.random.default_rng(episode_seed(int(cfg.data_seed), s_idx, i))
                 ep = scene.sample_episode(spec, rng, T, speed_factor=float(gen.speed_factor))
                 sim = engine.run(ep, settle_frames=int(gen.settle_frames))
                 episode, render_time = assemble_episode(cfg, spec, ep, sim, renderer, rng)
@@ -200,7 +200,7 @@ def episode_attrs(cfg, spec: SettingSpec, setting: str, name: str, index: int, o
     sc = cfg.scenario
     return {
         "scenario": sc.name, "setting": setting, "name": name, "index": index,
-        "split": sc.settings[setting].split, "seed": int(cfg.seed), "dt": spec.dt, "unit_m": float(sc.unit_m),
+        "split": sc.settings[setting].split, "seed": int(cfg.data_seed), "dt": spec.dt, "unit_m": float(sc.unit_m),
         "classes": list(sc.classes), "materials": list(sc.materials), "shapes": [s.name for s in spec.shapes],
         "params": spec.params,
         "sim": {**spec.solver, "substeps": spec.substeps, "n_particles": spec.particles.n,
@@ -213,7 +213,7 @@ def assign_splits(cfg: DictConfig, names_by_setting: dict[str, list[str]]) -> di
     """Seeded per-setting split of interpolate trajectories (train / test), a validation
     subset held out of train, and every extrapolate trajectory as test-only."""
     gen = cfg.generate
-    rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), 7919]))
+    rng = np.random.default_rng(np.random.SeedSequence([int(cfg.data_seed), 7919]))
     splits = {"train": [], "val": [], "test": [], "extrapolate": []}
     for setting, names in names_by_setting.items():
         names = sorted(names)

@@ -29,7 +29,8 @@ from intphys.perception.module import PerceptionModule
 from intphys.shared.config import grid_extent_m, grid_voxel_m
 from intphys.shared.dataset import DatasetIndex, MissingStageOutput, generation_key, make_command, write_json_atomic
 from intphys.shared.keys import config_key
-from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint
+from intphys.shared.training import (fast_dev_run_suffix, load_checkpoint, make_trainer, resume_checkpoint,
+                                     save_fast_dev_run)
 
 log = logging.getLogger("intphys.perception")
 DONE = "done.json"
@@ -49,7 +50,7 @@ def _perception_cfg(cfg: DictConfig) -> dict:
 
 
 def perception_key(cfg: DictConfig) -> str:
-    return config_key(_perception_cfg(cfg), generation_key(cfg), cfg.seed)
+    return config_key(_perception_cfg(cfg), generation_key(cfg), cfg.seed) + fast_dev_run_suffix(cfg)
 
 
 def perception_dir(cfg: DictConfig) -> Path:
@@ -126,14 +127,16 @@ def run(cfg: DictConfig) -> dict:
     train_time = time.perf_counter() - t0
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
     best = None
-    if trainer.checkpoint_callback is not None:
+    if cfg.trainer.fast_dev_run:
+        best = save_fast_dev_run(trainer, ckpt_dir)
+    elif trainer.checkpoint_callback is not None:
         best = trainer.checkpoint_callback.best_model_path or trainer.checkpoint_callback.last_model_path or None
     summary = {"checkpoint": best, "key": key, "train_time_s": round(train_time, 2),
                "val_psnr": metrics.get("val/psnr"), "val_psnr_const": metrics.get("val/psnr_const"),
                "val_mask_iou": metrics.get("val/mask_iou"), "val_loss": metrics.get("val/loss"),
                "epochs": trainer.current_epoch, "steps": trainer.global_step,
                "views": dm.n_views, "train_frames": len(dm.train_set)}
-    if best and not cfg.trainer.fast_dev_run:
+    if best:
         write_json_atomic(done, summary)
     log.info("[perception] %d steps in %.1f s; held-out-view PSNR %.2f dB (constant colour %.2f dB), mask IoU %.3f",
              summary["steps"], train_time, summary["val_psnr"] or float("nan"),

@@ -69,6 +69,7 @@ def validate(cfg: DictConfig) -> None:
     _one_of(cfg, "stage", STAGE_CHOICES)
     _one_of(cfg, "device", DEVICES)
     _positive_int(cfg, "seed", minimum=0)
+    _positive_int(cfg, "data_seed", minimum=0)
     validate_scale(cfg.scale)
     validate_scenario(cfg.scenario)
     validate_generate(cfg.generate)
@@ -217,6 +218,7 @@ def validate_dynamics(d: DictConfig) -> None:
     _positive_int(d, "n_history")
     _positive_int(d, "frame_stride")
     _bool(d, "gravity_prior")
+    _bool(d, "shape_velocities")
     for key in ("hidden", "steps", "encoder_layers"):
         _positive_int(d.network, key)
     g = d.graph

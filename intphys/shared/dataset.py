@@ -43,7 +43,7 @@ def generation_key(cfg: DictConfig) -> str:
     scene = {k: v for k, v in cfg.scenario.items() if k not in MODEL_ONLY_SCENARIO_KEYS}
     gen_scale = {k: s[k] for k in ("trajectories_per_setting", "frames", "views", "resolution",
                                     "particle_count_factor", "substep_factor", "shape_points")}
-    return config_key(scene, gen_scale, cfg.generate, cfg.seed, GENERATOR_VERSION)
+    return config_key(scene, gen_scale, cfg.generate, cfg.data_seed, GENERATOR_VERSION)
 
 
 def dataset_root(cfg: DictConfig) -> Path:

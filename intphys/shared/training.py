@@ -90,6 +90,20 @@ def optimizers(parameters, optimizer_factory, scheduler_factory=None, monitor: s
                                                "interval": "epoch"}}
 
 
+def fast_dev_run_suffix(cfg: DictConfig) -> str:
+    """Appended to the cache key of a trained stage under ``trainer.fast_dev_run``: its
+    one-batch model is stored apart (so ``stage=all debug=fast`` runs every stage on it)
+    and never reused by, nor mistaken for, a real run."""
+    return "-fast_dev_run" if cfg.trainer.get("fast_dev_run") else ""
+
+
+def save_fast_dev_run(trainer: L.Trainer, ckpt_dir: Path) -> str:
+    """Lightning writes no checkpoint under ``fast_dev_run``; this one lets the next stage run."""
+    path = Path(ckpt_dir) / "fast_dev_run.ckpt"
+    trainer.save_checkpoint(path)
+    return str(path)
+
+
 class CorruptCheckpointError(RuntimeError):
     """A checkpoint file cannot be read; the message names it."""
 

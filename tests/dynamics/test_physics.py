@@ -188,3 +188,17 @@ def test_random_walk_noise_keeps_positions_and_velocities_consistent():
     assert float(h[:, -1].std()) == pytest.approx(0.01, rel=0.05)           # newest velocity: std
     assert float(h[:, 0].std()) == pytest.approx(0.01 / 2, rel=0.05)         # first increment: std / sqrt(n_s)
     torch.testing.assert_close(p, h.sum(1))                                  # positions follow the velocities
+
+
+def test_without_shape_velocities_only_the_shapes_motion_is_hidden():
+    """The no-momentum ablation zeroes the shapes' velocities, not their edges: a moving
+    and a static plate at the same position then give the same prediction, while with
+    momentum passing they differ."""
+    pts, cls, moving = scene()
+    moving = moving[:2]                                   # frames 0 and 1: one step from frame 0
+    static = moving[:1].expand_as(moving).clone()        # the plate resting where the moving one starts
+    on, off = small_simulator(bounds=WIDE).eval(), small_simulator(bounds=WIDE).eval()
+    off.shape_velocities = False
+    assert on.config["shape_velocities"] and not off.shape_velocities
+    torch.testing.assert_close(rollout(off, pts, cls, [moving], horizon=1), rollout(off, pts, cls, [static], horizon=1))
+    assert (rollout(on, pts, cls, [moving], horizon=1) - rollout(on, pts, cls, [static], horizon=1)).abs().max() > 1e-5

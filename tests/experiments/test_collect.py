@@ -1,4 +1,5 @@
-"""experiments.collect: a multirun folder -> trade-off table, CSV and one plot per scene."""
+"""experiments.collect: a multirun folder with known numbers -> the known table (mean +- std
+over seeds), the per-job CSV and the plots."""
 
 import csv
 import json
@@ -6,48 +7,74 @@ import json
 import pytest
 import yaml
 
-from experiments.collect import load_jobs, main
+from experiments.collect import group_rows, job_rows, load_jobs, main, setting_label
 
 
-def fake_job(root, name, scenario, chamfer, step_s, overrides):
-    """A finished multirun job: eval/metrics.json (the keys the collector reads) + overrides."""
+def fake_job(root, name, overrides, late, chamfer=0.05, model="learned", scenario="granular_push", seed=0,
+             step_s=0.002, motion=0.8):
+    """A finished multirun job: eval/metrics.json with the keys the collector reads + overrides."""
     job = root / name
     (job / "eval").mkdir(parents=True)
     (job / ".hydra").mkdir()
     (job / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
-    split = {"chamfer_mean": chamfer, "emd_mean": 2 * chamfer, "time_per_step_s": step_s}
-    metrics = {"scenario": scenario, "avg_neighbours": 12.5,
-               "methods": {"learned": {"test": split, "extrapolate": {"chamfer_mean": None}},
-                           "copy_last": {"test": {"chamfer_mean": 0.09}}},
-               "timings": {"points_per_frame_s": 0.05, "engine_per_frame_s": 0.12}}
+
+    def split(late_value, motion_value, step):
+        return {"episodes": 2, "chamfer_mean": chamfer, "late_chamfer_mean": late_value, "time_per_step_s": step,
+                "motion_ratio": {"granular": motion_value},
+                "quantities": {"push_displacement": {"last_abs_error": 2 * late_value}}}
+
+    metrics = {"scenario": scenario, "model": model, "source": "inferred", "seed": seed,
+               "methods": {"learned": {"test": split(late, motion, step_s), "extrapolate": {"episodes": 0}},
+                           "learned_bf16": {"test": split(late, motion, step_s / 2)},
+                           "copy_last": {"test": split(0.09, 0.0, 1e-5)}},
+               "timings": {"engine_per_frame_s": 0.12}}
     (job / "eval" / "metrics.json").write_text(json.dumps(metrics))
 
 
-def test_collects_every_finished_job_and_plots_each_scene(tmp_path, capsys):
-    fake_job(tmp_path, "0", "fluid_pour", 0.05, 0.001, ["dynamics.network.steps=1"])
-    fake_job(tmp_path, "1", "fluid_pour", 0.04, 0.003, ["dynamics.network.steps=3"])
-    fake_job(tmp_path, "10", "granular_push", 0.07, 0.002, ["scenario=granular_push"])
-    (tmp_path / "3").mkdir()                                   # an unfinished job is skipped
+def grid(root):
+    """2 settings x 3 seeds (late Chamfer 0.01/0.02/0.03 and 0.05/0.05/0.05) and one unfinished job."""
+    for i, (ablation, seed, late) in enumerate([("none", 0, 0.01), ("none", 1, 0.02), ("none", 2, 0.03),
+                                                ("no_spacing", 0, 0.05), ("no_spacing", 1, 0.05),
+                                                ("no_spacing", 2, 0.05)]):
+        fake_job(root, str(i), [f"ablation={ablation}", f"seed={seed}"], late, seed=seed)
+    (root / "6").mkdir()
+
+
+def test_seeds_are_averaged_into_mean_and_std(tmp_path):
+    grid(tmp_path)
     jobs = load_jobs(tmp_path)
-    assert [(j["job"], j["split"]) for j in jobs] == [("0", "test"), ("1", "test"), ("10", "test")]
+    assert [j["job"] for j in jobs] == ["0", "1", "2", "3", "4", "5"]
+    rows = job_rows(jobs)
+    assert len(rows) == 6 * 2                           # learned + copy-last, test only (bf16 and empty left out)
+    groups = {(g["setting"], g["method"]): g for g in group_rows(rows)}
+    ours = groups["ablation=none", "learned"]
+    assert ours["n"] == 3 and ours["seeds"] == "0 1 2"
+    assert ours["late_chamfer"] == pytest.approx(0.02) and ours["late_chamfer_std"] == pytest.approx(0.01)
+    assert ours["push_displacement_last_error"] == pytest.approx(0.04)
+    assert groups["ablation=no_spacing", "learned"]["late_chamfer_std"] == pytest.approx(0.0)
+    assert groups["ablation=none", "copy_last (inferred start)"]["motion_ratio.granular"] == 0.0
+
+
+def test_the_table_csv_and_plots_are_written(tmp_path, capsys):
+    grid(tmp_path)
     main([str(tmp_path), "--out", str(tmp_path / "out")])
     out = tmp_path / "out"
-    table = (out / "tradeoff.md").read_text().splitlines()
-    assert len(table) == 2 + 3 and "dynamics.network.steps=3" in table[3] and "0.0400" in table[3]
-    rows = list(csv.DictReader(open(out / "tradeoff.csv")))
-    assert [float(r["chamfer"]) for r in rows] == [0.05, 0.04, 0.07]
-    assert (out / "tradeoff_fluid_pour.png").stat().st_size > 1000
+    table = (out / "table.md").read_text().splitlines()
+    assert len(table) == 2 + 4
+    row = next(line for line in table if "ablation=none | learned" in line)
+    assert "| 3 |" in row and "0.0200 ± 0.0100" in row and "0.80 ± 0.00" in row
+    groups = list(csv.DictReader(open(out / "table.csv")))
+    assert {g["setting"] for g in groups} == {"ablation=none", "ablation=no_spacing"}
+    assert len(list(csv.DictReader(open(out / "jobs.csv")))) == 12
+    assert (out / "late_chamfer_granular_push.png").stat().st_size > 1000
     assert (out / "tradeoff_granular_push.png").stat().st_size > 1000
-    assert "tradeoff_granular_push.png" in capsys.readouterr().out
+    assert "6 jobs" in capsys.readouterr().out
 
 
-def test_plot_labels_name_what_the_jobs_vary():
-    from experiments.collect import point_labels
-
-    jobs = [{"job": "0", "overrides": "scenario=a dynamics.network.steps=1 dynamics.graph.delta_scale=1.0"},
-            {"job": "1", "overrides": "scenario=a dynamics.network.steps=2 dynamics.graph.delta_scale=1.0"}]
-    assert point_labels(jobs) == ["steps=1", "steps=2"]
-    assert point_labels(jobs[:1]) == ["job 0"]
+def test_a_setting_names_what_the_jobs_set_besides_scene_method_and_seed():
+    assert setting_label({"scenario": "a", "seed": "2", "baseline": "gns"}) == "default"
+    assert setting_label({"ablation": "no_spacing", "seed": "1", "dynamics.network.steps": "3"}) == \
+        "ablation=no_spacing dynamics.network.steps=3"
 
 
 def test_a_folder_without_finished_jobs_says_so(tmp_path):

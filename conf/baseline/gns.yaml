@@ -1,0 +1,28 @@
+# @package _global_
+# A GNS-style learned simulator (Sanchez-Gonzalez et al. 2020) on the simulator's particles:
+# what a user of learned particle simulators would pick instead of ours. GNS's training
+# recipe on this project's encode-process-decode network: 5 past velocities per node,
+# random-walk noise on the input history, about 10 message-passing steps with latent 128,
+# a one-step loss on the normalised acceleration (the position error of one step in
+# units of g dt^2, losses.py). Its processor shares weights across steps and uses the
+# DPI-Net layers (network.py) where GNS has unshared residual MLPs with LayerNorm.
+baseline:
+  name: gns
+dynamics:
+  n_history: 5
+  network:
+    hidden: 128
+    steps: 10
+  module:
+    observed_history: true
+    input_noise_m: 0.001        # per model step, on the newest velocity (module.random_walk_noise)
+  data:
+    source: particles
+    max_particles: ${scale.gt_max_particles}
+    horizon: 1                  # one-step loss
+    burn_in: false
+  loss:
+    chamfer_weight: 0.0
+    spacing_weight: 0.0
+    emd_weight: 0.0
+    position_weight: 1.0

@@ -1,0 +1,12 @@
+# @package _global_
+# The GNS-style network (conf/baseline/gns.yaml: 5 past velocities, 10 message-passing
+# steps, latent 128) trained like ours: on the inferred point clouds, without
+# correspondence, with this scale's losses (Chamfer + spacing, + EMD at small scale).
+# It isolates the network from the data: same data and losses as ours, GNS's depth.
+baseline:
+  name: gns_inferred
+dynamics:
+  n_history: 5
+  network:
+    hidden: 128
+    steps: 10

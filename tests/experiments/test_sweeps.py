@@ -1,0 +1,55 @@
+"""Every experiment file runs as a Hydra multirun: 2 jobs each, tiny scale, debug=fast,
+the basic launcher, the analytic engine; the collector then tables the sweep. The jobs
+of one scene share a cache, so each dataset and its clouds are made once."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from experiments.collect import main as collect
+
+ROOT = Path(__file__).resolve().parents[2]
+FAST = ["scale=tiny", "debug=fast", "generate.engine=analytic", "logger=none", "eval.stiff_cases=[]",
+        "eval.videos=false", "eval.splits=[test]"]
+
+# Per experiment file, the overrides that cut its sweep to 2 jobs (command-line values
+# replace the file's swept values for the same key).
+TWO_JOBS = {
+    "paper_table": ["scenario=fluid_pour", "baseline=none,gt_particles", "seed=0"],
+    "spacing_ablation": ["ablation=none,no_spacing", "seed=0"],
+    "delta_ablation": ["scenario=fluid_pour", "ablation=delta_small,none", "seed=0"],
+    "ablations": ["scenario=fluid_pour", "ablation=none,no_momentum", "seed=0"],
+    "tradeoff": ["dynamics.graph.delta_scale=1.0", "scale.grid_resolution_factor=0.5", "scenario.fps_ratio=0.05",
+                 "dynamics.network.steps=1,2"],
+}
+
+
+def test_every_experiment_file_has_a_two_job_cut():
+    assert set(TWO_JOBS) == {p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")}
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("sweep_cache")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("experiment", sorted(TWO_JOBS))
+def test_a_two_job_multirun_of_each_experiment_runs_and_collects(experiment, cache, tmp_path):
+    sweep = tmp_path / "sweep"
+    args = [sys.executable, str(ROOT / "run.py"), "-m", f"experiment={experiment}", *FAST, *TWO_JOBS[experiment],
+            f"paths.cache_dir={cache}", f"hydra.sweep.dir={sweep}"]
+    r = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=900)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "Launching 2 jobs locally" in r.stdout + r.stderr
+    for job in ("0", "1"):
+        metrics = json.loads((sweep / job / "eval" / "metrics.json").read_text())
+        assert metrics["methods"]["learned"]["test"]["episodes"] >= 1
+    collect([str(sweep)])
+    table = (sweep / "table.md").read_text().splitlines()
+    assert len(table) >= 2 + 2, table                  # at least the two jobs' learned rows
