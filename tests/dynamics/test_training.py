@@ -42,7 +42,10 @@ def synthetic(make_cfg, tmp_path, monkeypatch):
 def test_fast_dev_run(synthetic, scene):
     cfg = synthetic(scene, ["debug=fast"])
     summary = stage.run(cfg)
-    assert summary["checkpoint"] is None and summary["avg_neighbours"] is not None
+    # The one-batch model is stored under a key of its own, so the evaluation can run on it
+    # and no real run ever reuses it.
+    assert summary["key"].endswith("-fast_dev_run") and summary["checkpoint"].endswith("fast_dev_run.ckpt")
+    assert summary["avg_neighbours"] is not None
     assert summary["materials"] == list(cfg.scenario.materials)
 
 

@@ -41,11 +41,14 @@ def _with(cfg, **kw):
     return cfg
 
 
-def test_fast_dev_run_trains_one_batch_and_writes_nothing(pour):
-    out = run(_with(pour, stage="perception", trainer={**pour.trainer, "fast_dev_run": True}))["perception"]
-    assert out["checkpoint"] is None and out["steps"] == 1
-    assert not (perception_dir(pour) / "done.json").exists()
-    assert not list(perception_dir(pour).glob("*.ckpt"))
+def test_fast_dev_run_trains_one_batch_and_stores_it_apart(pour):
+    real_dir = perception_dir(pour)
+    fast = _with(pour, stage="perception", trainer={**pour.trainer, "fast_dev_run": True})
+    out = run(fast)["perception"]
+    assert out["steps"] == 1 and out["checkpoint"].endswith("fast_dev_run.ckpt")
+    assert perception_dir(fast) == real_dir.with_name(real_dir.name + "-fast_dev_run")
+    assert (perception_dir(fast) / "done.json").exists()
+    assert not real_dir.exists()                        # the real run's key holds nothing
 
 
 @pytest.mark.slow
