@@ -24,6 +24,10 @@ rollout of the process (oneDNN compiles its kernels for each new row count then)
 ``--compile``, "step" with ``torch.compile(network, dynamic=True)`` ("compiled"). Timings
 are inference (no gradient). Shared machines: the load average is printed with the table.
 
+"pyg": the same network and weights written with PyTorch Geometric's ``MessagePassing``
+(``benchmarks/pyg_peer.py``, checked equal to ours before timing; the column is left out
+when torch_geometric is not installed: ``pip install -e .[pyg]``).
+
 ``--allocator`` measures the glibc setting instead: it cannot be undone in a process, so
 child processes with and without it alternate (``--pairs`` of each) and time "step" and
 "bf16".
@@ -168,6 +172,14 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
             return reference()
 
     fns["reference"] = reference_forward
+    if pyg_available():
+        from benchmarks.pyg_peer import PygEncodePropagateDecode, check_equal
+
+        sim = make_simulator({})                           # same seed, same weights
+        peer = PygEncodePropagateDecode(sim.network)
+        check_equal(make_simulator({}).network, peer)
+        sim.network = peer
+        fns["pyg"] = rollout_fn(sim, free, shapes)
     if compile_network:
         fns["compiled"] = rollout_fn(compiled_simulator(), free, shapes)
     first: dict[str, float] = {}
@@ -188,6 +200,14 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
     row["edges"] = g.n_edges
     row["avg_neighbours"] = g.avg_neighbours()
     return row
+
+
+def pyg_available() -> bool:
+    try:
+        import torch_geometric  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 @torch.no_grad()
@@ -293,7 +313,9 @@ def main(argv=None) -> None:
     where = torch.cuda.get_device_name(DEVICE) if DEVICE.type == "cuda" else "CPU"
     print(f"torch {torch.__version__}, {where}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
           f"load average {load:.2f}, median of {args.repeats}")
-    cols = COLUMNS + (["compiled"] if args.compile else [])
+    cols = COLUMNS + (["pyg"] if pyg_available() else []) + (["compiled"] if args.compile else [])
+    if not pyg_available():
+        print("(no pyg column: torch_geometric is not installed; pip install -e .[pyg])")
     print("| nodes | edges | avg neighbours | graph (ms) | step (ms) | "
           + " | ".join(f"{c} (ms, x step)" for c in cols) + " | first rollout: step, bf16 (ms) |")
     print("|" + "---|" * (6 + len(cols)))

@@ -43,7 +43,7 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import BatchSampler, DataLoader, Dataset, Sampler, SequentialSampler
 
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import CorruptEpisodeError, read_episode
@@ -232,28 +232,38 @@ def collate_rollouts(items: Sequence[dict]) -> dict:
     }
 
 
-class SameStartBatches(Sampler):
+class SameStartBatches(BatchSampler):
     """Batches of window indices that share their t0 (so burn-in warm-ups run batched).
 
-    Each epoch shuffles the windows of every t0 (seeded, a new order per epoch), cuts them
-    into batches of ``batch_size`` and shuffles the batches; without ``shuffle`` the order
-    is fixed (validation).
+    The windows come from ``sampler`` (a ``SequentialSampler`` here; under DDP Lightning
+    swaps in a ``DistributedSampler``, so each rank batches its own share). Each epoch
+    shuffles the windows of every t0 (seeded, a new order per epoch), cuts them into
+    batches of ``batch_size`` and shuffles the batches; without ``shuffle`` the order is
+    fixed (validation). ``t0s[i]``: the start frame of window ``i``.
     """
 
-    def __init__(self, windows: RolloutWindows, batch_size: int, shuffle: bool, seed: int = 0):
-        self.groups: dict[int, list[int]] = {}
-        for i, (_, t0) in enumerate(windows.items):
-            self.groups.setdefault(t0, []).append(i)
-        self.batch_size, self.shuffle, self.seed, self.epoch = int(batch_size), bool(shuffle), int(seed), 0
+    def __init__(self, sampler: Sampler, batch_size: int, drop_last: bool = False, *, t0s: Sequence[int],
+                 shuffle: bool, seed: int = 0):
+        super().__init__(sampler, int(batch_size), bool(drop_last))
+        self.t0s, self.shuffle, self.seed, self.epoch = list(t0s), bool(shuffle), int(seed), 0
+
+    def _groups(self) -> dict[int, list[int]]:
+        groups: dict[int, list[int]] = {}
+        for i in self.sampler:
+            groups.setdefault(self.t0s[i], []).append(int(i))
+        return groups
 
     def _batches(self) -> list[list[int]]:
         rng = np.random.default_rng([self.seed, self.epoch])
+        groups = self._groups()
         out = []
-        for t0 in sorted(self.groups):
-            idx = list(self.groups[t0])
+        for t0 in sorted(groups):
+            idx = list(groups[t0])
             if self.shuffle:
                 rng.shuffle(idx)
             out += [idx[k:k + self.batch_size] for k in range(0, len(idx), self.batch_size)]
+            if self.drop_last and out and len(out[-1]) < self.batch_size:
+                out.pop()
         if self.shuffle:
             out = [out[k] for k in rng.permutation(len(out))]
         return out
@@ -264,7 +274,9 @@ class SameStartBatches(Sampler):
         return iter(batches)
 
     def __len__(self) -> int:
-        return sum(-(-len(g) // self.batch_size) for g in self.groups.values())
+        per_group = (len(g) // self.batch_size if self.drop_last else -(-len(g) // self.batch_size)
+                     for g in self._groups().values())
+        return sum(per_group)
 
 
 def velocity_scale(episodes: Sequence[EpisodeClouds], floor: float) -> float:
@@ -366,8 +378,9 @@ class PointCloudDataModule(L.LightningDataModule):
 
     def _loader(self, ds: RolloutWindows, shuffle: bool) -> DataLoader:
         if ds.burn_in:
-            return DataLoader(ds, batch_sampler=SameStartBatches(ds, self.batch_size, shuffle, self.seed),
-                              collate_fn=collate_rollouts, num_workers=self.num_workers)
+            batches = SameStartBatches(SequentialSampler(ds), self.batch_size, t0s=[t0 for _, t0 in ds.items],
+                                       shuffle=shuffle, seed=self.seed)
+            return DataLoader(ds, batch_sampler=batches, collate_fn=collate_rollouts, num_workers=self.num_workers)
         g = torch.Generator().manual_seed(self.seed)
         return DataLoader(ds, batch_size=self.batch_size, shuffle=shuffle, collate_fn=collate_rollouts,
                           num_workers=self.num_workers, generator=g if shuffle else None)

@@ -95,7 +95,7 @@ class RolloutProbe(L.Callback):
         elapsed = time.perf_counter() - self.t0 if self.t0 else 0.0
         for name, value in {**scores, "train_time_s": elapsed}.items():
             pl_module.log(f"val/{name}", value)
-        if self.out_csv is not None:
+        if self.out_csv is not None and trainer.is_global_zero:     # under DDP every rank scores, one writes
             new = not self.out_csv.exists()
             with open(self.out_csv, "a", newline="") as fh:
                 w = csv.writer(fh)

@@ -138,11 +138,23 @@ def test_same_start_batches_reshuffle_each_epoch(toy_dataset):
 
     cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.data.burn_in=true"], T=12)
     _, dm = datamodule(cfg, points)
-    sampler = SameStartBatches(dm.train_dataloader().dataset, 2, shuffle=True, seed=0)
+    from torch.utils.data import SequentialSampler
+
+    ds = dm.train_dataloader().dataset
+    t0s = [t0 for _, t0 in ds.items]
+    sampler = SameStartBatches(SequentialSampler(ds), 2, t0s=t0s, shuffle=True, seed=0)
     first, second = list(sampler), list(sampler)
     assert sorted(map(sorted, first)) != sorted(map(sorted, second)) or first != second   # a new order
     assert len(first) == len(second) == len(sampler)
-    assert sorted(i for b in first for i in b) == list(range(len(dm.train_dataloader().dataset)))
+    assert sorted(i for b in first for i in b) == list(range(len(ds)))
+    # Under DDP each rank batches its own share (Lightning passes a DistributedSampler).
+    from torch.utils.data import DistributedSampler
+
+    shares = [SameStartBatches(DistributedSampler(ds, num_replicas=2, rank=r, shuffle=False), 2, t0s=t0s,
+                               shuffle=True, seed=0) for r in (0, 1)]
+    seen = [{i for b in share for i in b} for share in shares]
+    assert not seen[0] & seen[1] and seen[0] | seen[1] == set(range(len(ds)))
+    assert all(len({t0s[i] for i in b}) == 1 for share in shares for b in share)
 
 
 def test_particle_subset_is_the_same_in_any_split_order():
