@@ -4,8 +4,8 @@
 # recipe on this project's encode-process-decode network: 5 past velocities per node,
 # random-walk noise on the input history, about 10 message-passing steps with latent 128,
 # a one-step loss on the normalised acceleration (the position error of one step in
-# units of g dt^2, losses.py). Its processor shares weights across steps and uses the
-# DPI-Net layers (network.py) where GNS has unshared residual MLPs with LayerNorm.
+# units of g dt^2, losses.py), LayerNorm after every block. Its processor shares weights
+# across steps and uses the DPI-Net layers (network.py) where GNS has unshared MLPs.
 baseline:
   name: gns
 dynamics:
@@ -13,6 +13,7 @@ dynamics:
   network:
     hidden: 128
     steps: 10
+    layer_norm: true            # GNS normalises every MLP output: 10 residual steps grow without it
   module:
     observed_history: true
     input_noise_m: 0.001        # per model step, on the newest velocity (module.random_walk_noise)

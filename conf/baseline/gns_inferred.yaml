@@ -10,3 +10,4 @@ dynamics:
   network:
     hidden: 128
     steps: 10
+    layer_norm: true

@@ -14,6 +14,8 @@ network:
   hidden: 150                 # Q_e, Q_v: 3-layer MLPs, 150 hidden; P_e, P_v: 150 out
   encoder_layers: 3
   steps: 2                    # L propagation steps (DPI-Net: 2)
+  encoder_final_relu: true    # false: the encoders end linear (another architecture, network.py)
+  layer_norm: false           # GNS-style LayerNorm on encodings, edge effects, node updates
 
 graph:
   delta_scale: 1.0            # x scenario.delta (the neighbour-threshold ablations)

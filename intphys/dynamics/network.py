@@ -19,6 +19,10 @@ compute the same function faster (and with ``matmul_dtype = torch.bfloat16`` a c
 
 ``encoder_final_relu=False`` ends Q_v and Q_e with a linear layer (ReLU only between
 layers), another architecture than DPI-Net's, whose inference folds W_e into Q_e.
+
+``layer_norm=True`` normalises z_v, z_e, every edge effect m_e and every node update
+before its residual (as GNS does): with many propagation steps (GNS: 10) the residual
+sums otherwise grow step after step. It runs the reference forward in inference too.
 """
 
 from __future__ import annotations
@@ -68,13 +72,14 @@ class EncodePropagateDecode(nn.Module):
         steps: propagation steps L.
         encoder_layers: linear layers in Q_v and Q_e (paper: 3).
         encoder_final_relu: False ends the encoders linear (another architecture).
+        layer_norm: LayerNorm on the encodings, edge effects and node updates (GNS style).
 
     ``matmul_dtype`` (runtime attribute, not saved; default float32) is the dtype of the
     inference kernels' matrix products (``torch.bfloat16``: the CPU's AMX / AVX-512 BF16).
     """
 
     def __init__(self, node_in: int, edge_in: int, out: int, hidden: int = 150, steps: int = 2,
-                 encoder_layers: int = 3, encoder_final_relu: bool = True):
+                 encoder_layers: int = 3, encoder_final_relu: bool = True, layer_norm: bool = False):
         super().__init__()
         if steps < 1:
             raise ValueError(f"steps={steps}; allowed: an integer >= 1")
@@ -85,6 +90,9 @@ class EncodePropagateDecode(nn.Module):
         self.edge_propagator = Propagator(3, hidden)                                                      # P_e
         self.node_propagator = Propagator(3, hidden)                                                      # P_v
         self.decoder = mlp(hidden, hidden, out, 2, final_relu=False)
+        self.layer_norm = bool(layer_norm)
+        if self.layer_norm:   # one norm per place, shared across steps like the propagators
+            self.norms = nn.ModuleDict({k: nn.LayerNorm(hidden) for k in ("node", "edge", "effect", "node_update")})
         self.matmul_dtype = torch.float32
         self.kernels = Kernels()
 
@@ -92,15 +100,16 @@ class EncodePropagateDecode(nn.Module):
                 n_out: int | None = None) -> torch.Tensor:
         """x_v (V, F_v), x_e (E, F_e), recv/send (E,) node indices -> (n_out, O) for nodes 0..n_out-1."""
         n_out = len(x_v) if n_out is None else n_out
-        if not torch.is_grad_enabled():
+        if not torch.is_grad_enabled() and not self.layer_norm:
             return self.kernels.infer(self, x_v, x_e, recv, send, n_out)
         P_e, P_v = self.edge_propagator, self.node_propagator
-        z_v, z_e = self.node_encoder(x_v), self.edge_encoder(x_e)
+        norm = self.norms if self.layer_norm else {k: nn.Identity() for k in ("node", "edge", "effect", "node_update")}
+        z_v, z_e = norm["node"](self.node_encoder(x_v)), norm["edge"](self.edge_encoder(x_e))
         edge_term = P_e.part(0, z_e) + P_e.linear.bias           # W_e z_e + b: the same every step
         node_term = P_v.part(0, z_v) + P_v.linear.bias
         h = z_v
         for _ in range(self.steps):
-            m = torch.relu(edge_term + P_e.part(1, h)[recv] + P_e.part(2, h)[send])    # P_e, per edge
-            agg = h.new_zeros(h.shape).index_add(0, recv, m)                           # sum_{e -> v} m_e
-            h = torch.relu(node_term + P_v.part(1, h) + P_v.part(2, agg)) + h           # P_v, residual
+            m = norm["effect"](torch.relu(edge_term + P_e.part(1, h)[recv] + P_e.part(2, h)[send]))    # P_e
+            agg = h.new_zeros(h.shape).index_add(0, recv, m)                                          # sum_{e -> v}
+            h = norm["node_update"](torch.relu(node_term + P_v.part(1, h) + P_v.part(2, agg))) + h          # P_v, residual
         return self.decoder(h[:n_out])

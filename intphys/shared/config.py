@@ -221,6 +221,8 @@ def validate_dynamics(d: DictConfig) -> None:
     _bool(d, "shape_velocities")
     for key in ("hidden", "steps", "encoder_layers"):
         _positive_int(d.network, key)
+    for key in ("encoder_final_relu", "layer_norm"):
+        _bool(d.network, key)
     g = d.graph
     for key in ("delta_scale", "scale_delta_factor", "shape_spacing", "rigid_link_radius", "feature_clip"):
         _positive_float(g, key)

@@ -148,3 +148,25 @@ def test_edge_segments_gather_and_sum_like_index_ops():
         agg = seg.sum_per_receiver(m)
         torch.testing.assert_close(agg, torch.zeros(V, H).index_add_(0, recv, m))
         assert (agg[7:] == 0).all()
+
+
+@pytest.mark.parametrize("grad", [True, False], ids=["training", "inference"])
+def test_layer_norm_variant_computes_its_equations_and_stays_bounded_over_many_steps(grad):
+    """GNS-style LayerNorm (encodings, edge effects, node updates): with 10 residual steps
+    the states grow by at most one normalised update per step, far less than without it."""
+    torch.manual_seed(0)
+    net = EncodePropagateDecode(7, 5, 3, hidden=24, steps=10, layer_norm=True)
+    x_v, x_e, r, s = random_graph()
+    n = net.norms
+    with torch.no_grad():
+        z_v, z_e = n["node"](net.node_encoder(x_v)), n["edge"](net.edge_encoder(x_e))
+        h = z_v
+        for _ in range(net.steps):
+            m = n["effect"](propagate(net.edge_propagator, z_e, h[r], h[s]))
+            agg = torch.zeros_like(h).index_add(0, r, m)
+            h = n["node_update"](propagate(net.node_propagator, z_v, h, agg)) + h
+        ref = net.decoder(h)
+    with torch.set_grad_enabled(grad):
+        out = net(x_v, x_e, r, s)
+    torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
+    assert h.norm(dim=1).max() <= (1 + net.steps) * math.sqrt(24) * 1.01     # LayerNorm'd terms: norm sqrt(H) each

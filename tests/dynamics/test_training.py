@@ -113,3 +113,15 @@ def test_learned_dynamics_beats_copy_last(toy_dataset, monkeypatch):
     monkeypatch.setattr(stage, "points_dir", lambda _cfg: points)
     summary = stage.run(cfg)
     assert summary["test_chamfer"] < 0.8 * summary["copy_last_chamfer"], summary
+
+
+@pytest.mark.slow
+def test_gns_baseline_learns_the_toy_motion(toy_dataset):
+    """The GNS-style baseline (simulator particles, 5 past velocities, 10 message-passing
+    steps, one-step loss) learns the toy motion: its test rollouts beat copy-last."""
+    cfg, _ = toy_dataset(["scenario=fluid_pour", "baseline=gns", "dynamics.epochs=6", "dynamics.network.hidden=64"],
+                         T=24, splits={"train": 8, "val": 1, "test": 2})
+    assert cfg.dynamics.network.steps == 10 and cfg.dynamics.n_history == 5 and cfg.dynamics.data.horizon == 1
+    summary = stage.run(cfg)
+    assert summary["source"] == "particles"
+    assert summary["test_chamfer"] < 0.8 * summary["copy_last_chamfer"], summary
