@@ -30,11 +30,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import yaml  # noqa: E402
 
+from experiments.results_table import SPLIT_ORDER  # noqa: E402
 from experiments.results_table import rows as run_rows  # noqa: E402
 from intphys.evaluate.plots import error_vs_runtime  # noqa: E402
 
-# Overrides that name what a row already shows (its scene and method) or what is averaged.
-NOT_A_SETTING = ("seed", "scenario", "baseline")
+# Overrides that name what a row already shows (its scene and method), the sweep itself, or
+# what is averaged (the seed).
+NOT_A_SETTING = ("seed", "scenario", "baseline", "experiment")
 
 
 def _job_order(metrics_path: Path):
@@ -104,7 +106,13 @@ def group_rows(rows: list[dict]) -> list[dict]:
         for k in dict.fromkeys(k for r in rs for k in r if k not in skip):
             g[k], g[f"{k}_std"] = _mean_std([r.get(k) for r in rs])
         out.append(g)
-    return out
+    scenes = list(dict.fromkeys(g["scenario"] for g in out))
+    return sorted(out, key=lambda g: (scenes.index(g["scenario"]), g["setting"], g["method"].startswith("copy_last"),
+                                      g["method"], _split_rank(g["split"])))
+
+
+def _split_rank(split: str) -> int:
+    return SPLIT_ORDER.index(split) if split in SPLIT_ORDER else len(SPLIT_ORDER)
 
 
 def _pm(g: dict, key: str, fmt: str = ".4f") -> str:
@@ -141,7 +149,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 def late_chamfer_plot(groups: list[dict], scenario: str, path: Path) -> None:
     """Bars of late Chamfer (mean, std error bars) per setting and method, one panel per split."""
     mine = [g for g in groups if g["scenario"] == scenario and g.get("late_chamfer") is not None]
-    splits = list(dict.fromkeys(g["split"] for g in mine))
+    splits = sorted(dict.fromkeys(g["split"] for g in mine), key=_split_rank)
     fig, axes = plt.subplots(1, len(splits), figsize=(4.5 * len(splits), 3.8), dpi=100, squeeze=False)
     for ax, split in zip(axes[0], splits):
         gs = [g for g in mine if g["split"] == split]
