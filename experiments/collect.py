@@ -71,11 +71,9 @@ def job_rows(jobs: list[dict]) -> list[dict]:
         for r in run_rows(m):
             if "bf16" in r["method"]:
                 continue                      # the bf16 rollout is a speed column, not a method
-            method_key = "learned" if not r["method"].startswith("copy_last") else "copy_last"
-            v = m["methods"][method_key][r["split"]]
             flat = {"job": j["job"], "scenario": r["scenario"], "setting": setting_label(j["overrides"]),
                     "method": r["method"], "split": r["split"], "seed": seed, "chamfer": r["chamfer"],
-                    "late_chamfer": r["late_chamfer"], "time_per_step_s": v.get("time_per_step_s")}
+                    "late_chamfer": r["late_chamfer"], "time_per_step_s": r["time_per_step_s"]}
             flat.update({f"motion_ratio.{k}": x for k, x in r["motion_ratio"].items()})
             flat.update({f"{k}_last_error": x for k, x in r["quantities"].items()})
             flat["engine_per_frame_s"] = (m.get("timings") or {}).get("engine_per_frame_s")

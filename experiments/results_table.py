@@ -35,7 +35,7 @@ def rows(metrics: dict) -> list[dict]:
                 continue
             out.append({"scenario": metrics["scenario"], "method": name, "split": split,
                         "chamfer": v.get("chamfer_mean"), "late_chamfer": v.get("late_chamfer_mean"),
-                        "motion_ratio": v.get("motion_ratio") or {},
+                        "motion_ratio": v.get("motion_ratio") or {}, "time_per_step_s": v.get("time_per_step_s"),
                         "quantities": {q: r.get("last_abs_error") for q, r in (v.get("quantities") or {}).items()}})
     return out
 

@@ -91,8 +91,10 @@ class EncodePropagateDecode(nn.Module):
         self.node_propagator = Propagator(3, hidden)                                                      # P_v
         self.decoder = mlp(hidden, hidden, out, 2, final_relu=False)
         self.layer_norm = bool(layer_norm)
-        if self.layer_norm:   # one norm per place, shared across steps like the propagators
-            self.norms = nn.ModuleDict({k: nn.LayerNorm(hidden) for k in ("node", "edge", "effect", "node_update")})
+        # One norm per place, shared across steps like the propagators; Identity (no
+        # parameters, so checkpoints without LayerNorm are unchanged) when off.
+        self.norms = nn.ModuleDict({k: nn.LayerNorm(hidden) if self.layer_norm else nn.Identity()
+                                    for k in ("node", "edge", "effect", "node_update")})
         self.matmul_dtype = torch.float32
         self.kernels = Kernels()
 
@@ -103,7 +105,7 @@ class EncodePropagateDecode(nn.Module):
         if not torch.is_grad_enabled() and not self.layer_norm:
             return self.kernels.infer(self, x_v, x_e, recv, send, n_out)
         P_e, P_v = self.edge_propagator, self.node_propagator
-        norm = self.norms if self.layer_norm else {k: nn.Identity() for k in ("node", "edge", "effect", "node_update")}
+        norm = self.norms
         z_v, z_e = norm["node"](self.node_encoder(x_v)), norm["edge"](self.edge_encoder(x_e))
         edge_term = P_e.part(0, z_e) + P_e.linear.bias           # W_e z_e + b: the same every step
         node_term = P_v.part(0, z_v) + P_v.linear.bias

@@ -5,10 +5,11 @@ is a ``Scene`` subclass plus a yaml, nothing else (docs/adding-a-scene.md)."""
 from __future__ import annotations
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from intphys.generate.geometry import open_container_boxes
-from intphys.generate.scenes import EpisodeSpec, ParticleSpec, Scene, SettingSpec, ShapeSpec, particle_size
+from intphys.generate.scenes import (EpisodeSpec, ParticleSpec, Scene, SettingSpec, ShapeSpec, particle_size,
+                                    scaled_count)
 
 
 class Tray(Scene):
@@ -25,13 +26,12 @@ class Tray(Scene):
         wall = 2.0 * size
         tray = ShapeSpec("tray", self.class_id("tray"), open_container_boxes(inner, wall),
                          np.array([0.0, 0.0, wall + inner[2] / 2]), ("x",), container=True)
-        n = max(8, int(round(s.grains * float(scale.particle_count_factor))))
+        n = scaled_count(s.grains, scale)
         side = max(2, int(np.sqrt(n / 2)))
         counts = (side, side, max(1, n // side ** 2))
         centre = np.array([0.0, 0.0, wall + (counts[2] / 2 + 0.5) * size])
         particles = ParticleSpec("granular", self.class_id("granular"), size, counts, centre)
-        return SettingSpec(sc.name, setting, particles, [tray], None, np.array(sc.bounds_m, dtype=np.float64),
-                           float(sc.frame_dt), 1, {"engine": "analytic"}, OmegaConf.to_container(s))
+        return self.setting_spec(setting, particles, [tray], None, 1, {"engine": "analytic"})
 
     def sample_episode(self, spec: SettingSpec, rng: np.random.Generator, T: int,
                        speed_factor: float = 1.0) -> EpisodeSpec:

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from hydra.utils import get_class
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from intphys.generate.geometry import quat_y, quat_z
+from intphys.generate.geometry import block_counts, quat_y, quat_z
 from intphys.shared.config import ConfigError
 
 JOINTS = {"x": ("slide", (1, 0, 0)), "y": ("slide", (0, 1, 0)), "z": ("slide", (0, 0, 1)),
@@ -113,6 +113,14 @@ class Scene:
     def validate(self) -> None:
         """Raise ``ConfigError`` naming the key when a setting of this scene is invalid."""
 
+    def setting_spec(self, setting: str, particles: ParticleSpec, shapes: list[ShapeSpec], cubes: CubeSpec | None,
+                     substeps: int, solver: dict) -> SettingSpec:
+        """The ``SettingSpec`` of ``setting`` with what the scenario gives every setting
+        (name, bounds, frame dt, the setting's own Table 2 values)."""
+        sc = self.config
+        return SettingSpec(sc.name, setting, particles, shapes, cubes, np.array(sc.bounds_m, dtype=np.float64),
+                           float(sc.frame_dt), substeps, solver, OmegaConf.to_container(sc.settings[setting]))
+
     def build_setting(self, scale: DictConfig, setting: str, substep_multiplier: float = 1.0) -> SettingSpec:
         """The ``SettingSpec`` of ``setting`` (a key of ``scenario.settings``) at ``scale``."""
         raise NotImplementedError
@@ -151,6 +159,25 @@ def make_scene(sc: DictConfig) -> Scene:
         raise ConfigError(f"invalid config: scenario.scene._target_={target!r}; allowed: the import path of a "
                           "subclass of intphys.generate.scenes.Scene (e.g. intphys.generate.scenes.FluidPour)")
     return cls(sc)
+
+
+def scaled_count(count: int, scale: DictConfig) -> int:
+    """Particles at ``scale``: the paper's ``count`` x ``scale.particle_count_factor``, at least 8."""
+    return max(8, int(round(count * float(scale.particle_count_factor))))
+
+
+def liquid_in_container(class_id: int, n: int, inner: np.ndarray, centre: np.ndarray, size: float) -> ParticleSpec:
+    """``n`` liquid particles of ``size`` in a block resting on the floor of an open
+    container of inner size ``inner`` (3,) whose inner centre is ``centre`` (3,)."""
+    counts = block_counts(n, inner[0] - 0.6 * size, inner[1] - 0.6 * size, size)
+    block_centre = centre + np.array([0, 0, -inner[2] / 2 + counts[2] * size / 2 + 0.5 * size])
+    return ParticleSpec("fluid", class_id, size, counts, block_centre)
+
+
+def sph_solver(fluid: DictConfig, size: float, wall: float, solver: str, **extra) -> dict:
+    """The record of an SPH liquid's solver settings (``SettingSpec.solver``)."""
+    return {"engine": "genesis", "solver": solver, "particle_size_m": size, "wall_m": wall, **extra,
+            **{k: float(v) for k, v in fluid.items() if k != "particle_size_m"}}
 
 
 def particle_size(scale: DictConfig, material_cfg: DictConfig) -> float:

@@ -4,21 +4,13 @@ plane (supplement Table 2; numbers in conf/scenario/fluid_cube_shake.yaml)."""
 from __future__ import annotations
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from intphys.generate import actions as act
-from intphys.generate.geometry import block_counts, open_container_boxes
-from intphys.generate.scenes.base import (
-    CubeSpec,
-    EpisodeSpec,
-    ParticleSpec,
-    Scene,
-    SettingSpec,
-    ShapeSpec,
-    particle_size,
-    recommended_substeps,
-    scaled_substeps,
-)
+from intphys.generate.geometry import open_container_boxes
+from intphys.generate.scenes.base import (CubeSpec, EpisodeSpec, Scene, SettingSpec, ShapeSpec, liquid_in_container,
+                                          particle_size, recommended_substeps, scaled_count, scaled_substeps,
+                                          sph_solver)
 from intphys.shared.config import paper_to_m
 
 
@@ -42,19 +34,13 @@ class FluidCubeShake(Scene):
                          arm.y_cm[0] * 0.01 + arm.offset_m[2] + wall + inner[2] / 2])
         shapes = [ShapeSpec("container", self.class_id("container"), open_container_boxes(inner, wall), base,
                             ("x", "y"), container=True)]
-        n = max(8, int(round(s.water * float(scale.particle_count_factor))))
-        counts = block_counts(n, inner[0] - 0.6 * size, inner[1] - 0.6 * size, size)
-        centre = base + np.array([0, 0, -inner[2] / 2 + counts[2] * size / 2 + 0.5 * size])
-        particles = ParticleSpec("fluid", self.class_id("fluid"), size, counts, centre)
+        particles = liquid_in_container(self.class_id("fluid"), scaled_count(s.water, scale), inner, base, size)
         cubes = CubeSpec(self.class_id("cube"), paper_to_m(sc, sc.cube.size), float(sc.cube.density_kg_m3),
                          int(s.cubes))
         sub = recommended_substeps("fluid", size, float(sc.frame_dt), fluid=sc.fluid)
-        solver = {"engine": "genesis", "solver": "SPH (WCSPH) + rigid (two-way)", "particle_size_m": size,
-                  "wall_m": wall, "container_inner_m": inner.tolist(),
-                  **{k: float(v) for k, v in sc.fluid.items() if k != "particle_size_m"}}
-        return SettingSpec(sc.name, setting, particles, shapes, cubes, np.array(sc.bounds_m, dtype=np.float64),
-                           float(sc.frame_dt), scaled_substeps(sub, substep_multiplier), solver,
-                           OmegaConf.to_container(s))
+        return self.setting_spec(setting, particles, shapes, cubes, scaled_substeps(sub, substep_multiplier),
+                                 sph_solver(sc.fluid, size, wall, "SPH (WCSPH) + rigid (two-way)",
+                                            container_inner_m=inner.tolist()))
 
     def sample_episode(self, spec: SettingSpec, rng: np.random.Generator, T: int,
                        speed_factor: float = 1.0) -> EpisodeSpec:

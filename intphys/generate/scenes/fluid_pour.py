@@ -4,20 +4,12 @@ pours liquid into it (supplement Table 2; numbers in conf/scenario/fluid_pour.ya
 from __future__ import annotations
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from intphys.generate import actions as act
-from intphys.generate.geometry import block_counts, open_container_boxes
-from intphys.generate.scenes.base import (
-    EpisodeSpec,
-    ParticleSpec,
-    Scene,
-    SettingSpec,
-    ShapeSpec,
-    particle_size,
-    recommended_substeps,
-    scaled_substeps,
-)
+from intphys.generate.geometry import open_container_boxes
+from intphys.generate.scenes.base import (EpisodeSpec, Scene, SettingSpec, ShapeSpec, liquid_in_container, particle_size,
+                                          recommended_substeps, scaled_count, scaled_substeps, sph_solver)
 from intphys.shared.config import paper_to_m
 
 
@@ -45,16 +37,10 @@ class FluidPour(Scene):
             ShapeSpec("target_container", self.class_id("target_container"), open_container_boxes(tgt_in, wall),
                       np.array([0.0, 0.0, wall + tgt_in[2] / 2]), container=True),
         ]
-        n = max(8, int(round(s.water * float(scale.particle_count_factor))))
-        counts = block_counts(n, src_in[0] - 0.6 * size, src_in[1] - 0.6 * size, size)
-        centre = src_base + np.array([0, 0, -src_in[2] / 2 + counts[2] * size / 2 + 0.5 * size])
-        particles = ParticleSpec("fluid", self.class_id("fluid"), size, counts, centre)
+        particles = liquid_in_container(self.class_id("fluid"), scaled_count(s.water, scale), src_in, src_base, size)
         sub = recommended_substeps("fluid", size, float(sc.frame_dt), fluid=sc.fluid)
-        solver = {"engine": "genesis", "solver": "SPH (WCSPH)", "particle_size_m": size, "wall_m": wall,
-                  **{k: float(v) for k, v in sc.fluid.items() if k != "particle_size_m"}}
-        return SettingSpec(sc.name, setting, particles, shapes, None, np.array(sc.bounds_m, dtype=np.float64),
-                           float(sc.frame_dt), scaled_substeps(sub, substep_multiplier), solver,
-                           OmegaConf.to_container(s))
+        return self.setting_spec(setting, particles, shapes, None, scaled_substeps(sub, substep_multiplier),
+                                 sph_solver(sc.fluid, size, wall, "SPH (WCSPH)"))
 
     def sample_episode(self, spec: SettingSpec, rng: np.random.Generator, T: int,
                        speed_factor: float = 1.0) -> EpisodeSpec:

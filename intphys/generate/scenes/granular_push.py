@@ -4,19 +4,11 @@ Table 2; numbers in conf/scenario/granular_push.yaml)."""
 from __future__ import annotations
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from intphys.generate import actions as act
-from intphys.generate.scenes.base import (
-    EpisodeSpec,
-    ParticleSpec,
-    Scene,
-    SettingSpec,
-    ShapeSpec,
-    particle_size,
-    recommended_substeps,
-    scaled_substeps,
-)
+from intphys.generate.scenes.base import (EpisodeSpec, ParticleSpec, Scene, SettingSpec, ShapeSpec, particle_size,
+                                          recommended_substeps, scaled_count, scaled_substeps)
 from intphys.shared.config import paper_to_m
 
 PUSHER_SINK_M = 0.003   # the pusher is sunk into the table so no floor layer slides under it
@@ -33,7 +25,7 @@ class GranularPush(Scene):
         sc, s = self.config, self.config.settings[setting]
         size = particle_size(scale, sc.granular)
         grid_density = float(sc.granular.grid_density) * float(sc.granular.particle_size_m) / size
-        n = max(8, int(round(s.grains * float(scale.particle_count_factor))))
+        n = scaled_count(s.grains, scale)
         side = max(2, int(round(n ** (1 / 3))))
         counts = (side, side, max(1, int(round(n / side ** 2))))
         centre = np.array([0.0, 0.0, counts[2] * size / 2 + 0.5 * size])
@@ -44,9 +36,7 @@ class GranularPush(Scene):
                             np.array([0.0, 0.0, half[2] - PUSHER_SINK_M]), ("x", "y", "z", "yaw"))]
         sub = recommended_substeps("granular", size, float(sc.frame_dt), grid_density=grid_density)
         solver = {"engine": "genesis", "solver": "MPM.Sand", "particle_size_m": size, "grid_density": grid_density}
-        return SettingSpec(sc.name, setting, particles, shapes, None, np.array(sc.bounds_m, dtype=np.float64),
-                           float(sc.frame_dt), scaled_substeps(sub, substep_multiplier), solver,
-                           OmegaConf.to_container(s))
+        return self.setting_spec(setting, particles, shapes, None, scaled_substeps(sub, substep_multiplier), solver)
 
     def sample_episode(self, spec: SettingSpec, rng: np.random.Generator, T: int,
                        speed_factor: float = 1.0) -> EpisodeSpec:
