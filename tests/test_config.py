@@ -60,6 +60,8 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.data.start_stride", 0, "dynamics.data.start_stride=0"),
     ("dynamics.optimizer.lr", 0.0, "dynamics.optimizer.lr=0.0"),
     ("dynamics.max_time_s", -5, "dynamics.max_time_s=-5"),
+    ("dynamics.max_steps", 0, "dynamics.max_steps=0"),
+    ("dynamics.checkpoint_metric", "val/psnr", "dynamics.checkpoint_metric='val/psnr'"),
     ("perception.encoder.backbone", "vgg16", "perception.encoder.backbone='vgg16'"),
     ("perception.field.width", 0, "perception.field.width=0"),
     ("perception.field.combine_layer", 99, "perception.field.combine_layer=99"),

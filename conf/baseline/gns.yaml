@@ -17,6 +17,9 @@ dynamics:
   module:
     observed_history: true
     input_noise_m: 0.001        # per model step, on the newest velocity (module.random_walk_noise)
+  # The rollout score on the validation episodes picks best.ckpt: a one-step or two-step
+  # loss does not see a whole-episode rollout drift, and this baseline may use the particles.
+  checkpoint_metric: val/late_chamfer
   data:
     source: particles
     max_particles: ${scale.gt_max_particles}

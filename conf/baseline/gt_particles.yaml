@@ -12,6 +12,9 @@ dynamics:
     observed_history: true
     # 1 mm per model step: a tenth of the median particle speed (1 cm/frame) at 30 frames/s.
     input_noise_m: 0.001
+  # The rollout score on the validation episodes picks best.ckpt: a one-step or two-step
+  # loss does not see a whole-episode rollout drift, and this baseline may use the particles.
+  checkpoint_metric: val/late_chamfer
   data:
     source: particles
     # A cap of ~300 nodes, the paper's graph size for the fluids: a training step on all

@@ -66,6 +66,12 @@ scheduler:
 # Training epochs; null: the scene's own (scenario.dynamics_epochs, supplement 2.3).
 # A scale may set one number for every scene.
 epochs: null
-max_time_s: null              # optional wall-clock cap on training (Lightning Timer)
+max_time_s: null              # optional wall-clock cap on training (Lightning Timer): the model depends on the machine's speed
+max_steps: null               # optional cap on optimizer steps: the same model on any machine (null: epochs decide)
 num_threads: null             # torch CPU threads during the stage (null: torch's default)
 eval_horizon: null            # rollout length of the summary's test check (null: whole episode)
+# What best.ckpt is chosen by: val/loss (the training loss on validation windows), or
+# val/late_chamfer (the probe's whole-episode rollouts against the simulator's particles,
+# late third; only for source=particles: a model learned without correspondence must not
+# be selected with the particles). A one-step loss does not see a rollout drift.
+checkpoint_metric: val/loss

@@ -11,7 +11,8 @@ against the simulator's particles of the free materials:
   thinned (FPS) to the prediction's size.
 
 Both are logged (``val/motion_ratio``, ``val/late_chamfer``, with ``val/train_time_s``)
-and appended to ``curve.csv`` in the stage folder with the epoch's ``val/loss``, one row per epoch: the curve of
+and appended to ``curve.csv`` in the stage folder with the epoch's ``val/loss`` and copy-last's
+late Chamfer on the same episodes (the reference), one row per epoch: the curve of
 docs/dynamics.md that sets the default training budget. The particles are read only
 here, for this report; the model never trains on them unless its source is particles.
 
@@ -59,6 +60,11 @@ class RolloutProbe(L.Callback):
             self.truths.append(sim.positions[:, keep].astype(np.float32))
         self.out_csv = Path(out_csv) if out_csv else None
         self.t0 = None
+        # The reference the late Chamfer is read against: copy-last (the start cloud kept
+        # at every step) on the same episodes, computed once.
+        self.copy_last_late_chamfer = (float(np.mean([
+            late_matched_chamfer(np.repeat(start[0][None], len(truth) - 1, axis=0), truth[1:])
+            for start, truth in zip(self.starts, self.truths)])) if self.starts else float("nan"))
 
     def on_train_start(self, trainer, pl_module) -> None:
         self.t0 = time.perf_counter()
@@ -93,16 +99,18 @@ class RolloutProbe(L.Callback):
         scores = self.measure(pl_module.simulator)
         pl_module.train(was_training)
         elapsed = time.perf_counter() - self.t0 if self.t0 else 0.0
-        for name, value in {**scores, "train_time_s": elapsed}.items():
+        for name, value in {**scores, "train_time_s": elapsed, "copy_last_late_chamfer": self.copy_last_late_chamfer}.items():
             pl_module.log(f"val/{name}", value)
         if self.out_csv is not None and trainer.is_global_zero:     # under DDP every rank scores, one writes
             new = not self.out_csv.exists()
             with open(self.out_csv, "a", newline="") as fh:
                 w = csv.writer(fh)
                 if new:
-                    w.writerow(["epoch", "step", "train_time_s", "motion_ratio", "late_chamfer", "val_loss"])
+                    w.writerow(["epoch", "step", "train_time_s", "motion_ratio", "late_chamfer", "val_loss",
+                                "copy_last_late_chamfer"])
                 # The checkpoint is chosen by val/loss: the column shows what that choice tracks.
                 val_loss = trainer.callback_metrics.get("val/loss")
                 w.writerow([trainer.current_epoch, trainer.global_step, round(elapsed, 2),
                             scores["motion_ratio"], scores["late_chamfer"],
-                            float(val_loss) if val_loss is not None else float("nan")])
+                            float(val_loss) if val_loss is not None else float("nan"),
+                            self.copy_last_late_chamfer])

@@ -68,10 +68,19 @@ def radius_m(cfg: DictConfig) -> float:
     return delta_m(cfg.scenario) * float(g.delta_scale) * float(g.scale_delta_factor)
 
 
+# Keys added to ``dynamics`` after models were cached: at these values they enter no key,
+# so the models trained before them stay valid; any other value makes a new key.
+KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None}
+
+
 def dynamics_key(cfg: DictConfig, source_key: str) -> str:
     """Key of a trained model: its config, delta, d_min, the epochs it trains for (the
     scene's when ``dynamics.epochs`` is null), its input clouds and the seed."""
-    return config_key(cfg.dynamics, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
+    d = OmegaConf.to_container(cfg.dynamics, resolve=True)
+    for name, neutral in KEYS_HASHED_ONLY_WHEN_SET.items():
+        if d.get(name, neutral) == neutral:
+            d.pop(name, None)
+    return config_key(d, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
                       source_key, cfg.seed) + fast_dev_run_suffix(cfg)
 
 
@@ -258,13 +267,14 @@ def _run_dynamics(cfg: DictConfig) -> dict:
         from lightning.pytorch.callbacks import Timer
         extra.append(Timer(duration={"seconds": float(cfg.dynamics.max_time_s)}, interval="step"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=dynamics_epochs(cfg.dynamics, cfg.scenario), monitor="val/loss",
-                           extra_callbacks=extra)
+    trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=dynamics_epochs(cfg.dynamics, cfg.scenario), monitor=cfg.dynamics.get("checkpoint_metric", "val/loss"),
+                           max_steps=int(cfg.dynamics.get("max_steps") or -1), extra_callbacks=extra)
     t0 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=None if fast else resume_checkpoint(out_dir))
     train_time = time.perf_counter() - t0
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     summary = {"key": key, "checkpoint": None, "train_time_s": train_time, "epochs": trainer.current_epoch,
+               "steps": trainer.global_step,
                "avg_neighbours": metrics.get("val/avg_neighbours", metrics.get("train/avg_neighbours")),
                "val_loss": metrics.get("val/loss"), "vel_scale": vel_scale, "radius_m": radius_m(cfg),
                "d_min_m": d_min,

@@ -65,11 +65,17 @@ def _quantity_figure(metrics: dict, name: str, path: Path, title: str) -> np.nda
     return plots.error_curves(curves, f"{name} ({unit})", title, path, refs)
 
 
+def floor_label(metrics: dict) -> str:
+    """'perception floor' (inferred clouds) or 'subset floor' (the baseline's particle subset)."""
+    return "subset floor" if metrics.get("floor_source") == "particle subset" else "perception floor"
+
+
 def make_figures(cfg, metrics: dict, videos: dict[str, VideoInput], bounds: np.ndarray, out_dir: Path) -> dict:
     """Every figure of the report: ``{name: (path, RGB array or GIF frames)}``."""
     figs = {}
     scene = cfg.scenario.name
-    floor = {f"perception floor / {s}": np.array(f["per_step"], dtype=float)
+    label = floor_label(metrics)
+    floor = {f"{label} / {s}": np.array(f["per_step"], dtype=float)
              for s, f in metrics["perception_floor"].items() if f["per_step"]}
     for key, ylabel, what, refs in (("chamfer_per_step", "Chamfer (m)", "Chamfer", floor),
                                     ("emd_per_step", "EMD (m)", "EMD", None),
@@ -128,7 +134,7 @@ def log_tensorboard(cfg, metrics: dict, figures: dict) -> None:
                     if val is not None:
                         tb.add_scalar(f"eval/{s}/{m}/{key}/{mat}", val, 0)
     for s, f in metrics["perception_floor"].items():
-        _add_curve(tb, f"eval/{s}/perception_floor", f["per_step"])
+        _add_curve(tb, f"eval/{s}/{floor_label(metrics).replace(' ', '_')}", f["per_step"])
     for name, (_, img) in figures.items():
         if img.ndim == 3:
             tb.add_image(f"eval/{name}", img, dataformats="HWC")

@@ -69,7 +69,7 @@ def _motion(metrics: dict) -> list[str]:
              "centroid's displacement from frame 0 (1: moves as the simulator's matter, 0: copy-last). "
              "Chamfer (matched): the simulator's particles thinned by farthest point sampling to the "
              "predicted cloud's size; late: the last third of the steps. x floor / above floor: late "
-             "Chamfer over / minus the perception floor's late third.", "",
+             "Chamfer over / minus the floor's late third (perception or subset floor, below).", "",
              "| method | split | material | motion ratio | centroid error | Chamfer (matched) | late Chamfer "
              "| x floor | above floor | skipped steps |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -87,8 +87,12 @@ def _motion(metrics: dict) -> list[str]:
 def _floor(metrics: dict) -> list[str]:
     floors = metrics.get("perception_floor") or {}
     if not floors:
-        return ["## Perception floor", "", "No inferred clouds (the rollouts start from simulator particles).", ""]
-    lines = ["## Perception floor (inferred cloud of each frame, density-matched Chamfer)", "",
+        return ["## Perception floor", "", "No floor was computed.", ""]
+    title = ("Subset floor (the baseline's particle subset of each frame, density-matched Chamfer: "
+             "the score of a model that moved every particle exactly as the simulator)"
+             if metrics.get("floor_source") == "particle subset"
+             else "Perception floor (inferred cloud of each frame, density-matched Chamfer)")
+    lines = [f"## {title}", "",
              "| split | material | rollout frames | late third | skipped frames |", "|---|---|---|---|---|"]
     for s, f in floors.items():
         for mat in f["chamfer_matched"]:

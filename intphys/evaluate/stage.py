@@ -74,13 +74,29 @@ def _stage_json(path: Path) -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+def _subset(cfg, ep: Episode, name: str) -> np.ndarray:
+    """The particle subset the ground-truth-particle baseline's training draws for this
+    episode (same seed and name): indices into the simulator's particles."""
+    return dynamics_data.particle_subset(ep.class_id, ep.classes, list(cfg.scenario.materials),
+                                         cfg.dynamics.data.max_particles, int(cfg.seed), name)
+
+
+def floor_clouds(cfg, clouds, ep: Episode, name: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per frame (points, class_id) that set the floor of the density-matched Chamfer: the
+    inferred clouds (the perception floor), or for the ground-truth-particle baseline its
+    particle subset at every frame (the subset floor: a model that moved every particle
+    exactly as the simulator did would score this, the sampling's own error)."""
+    if cfg.dynamics.data.source == "particles":
+        idx = _subset(cfg, ep, name)
+        return [(ep.positions[t][idx], ep.class_id[idx]) for t in range(len(ep.positions))]
+    return clouds
+
+
 def start_cloud(cfg, clouds, ep: Episode, free: dict[int, str], name: str) -> tuple[np.ndarray, np.ndarray]:
     """Frame-0 cloud of the free classes: inferred (default), or for the ground-truth-particle
     baseline the particle subset its training draws for this episode (same seed and name)."""
     if cfg.dynamics.data.source == "particles":
-        idx = dynamics_data.particle_subset(   # the selection training uses
-            ep.class_id, ep.classes, list(cfg.scenario.materials), cfg.dynamics.data.max_particles,
-            int(cfg.seed), name)
+        idx = _subset(cfg, ep, name)
         return ep.positions[0][idx], ep.class_id[idx]
     pts, cls = clouds[0]
     keep = np.isin(cls, list(free))
@@ -152,7 +168,8 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
                 for mat, (ch, _) in score_step(p, c, ep.positions[t], ep.class_id, st.free, 0).items():
                     if np.isfinite(ch):
                         perc[mat].append(ch)
-            floors.append(perception_floor(clouds, ep.positions, ep.class_id, st.free, horizon))
+        floors.append(perception_floor(floor_clouds(st.cfg, clouds, ep, name), ep.positions, ep.class_id,
+                                       st.free, horizon))
         # Per model step: the simulator's time for the frames one step spans.
         out.engine_times.append(ep.attrs["sim"]["wall_time_s"] / max(ep.n_frames - 1, 1))
         out.engine_name = ep.attrs["sim"].get("engine", "genesis")
@@ -242,6 +259,8 @@ def run(cfg: DictConfig) -> dict:
                "source": cfg.dynamics.data.source,
                "frame_stride": st.stride,   # steps, curves and videos are every s-th frame
                "perception_chamfer": perception_err, "perception_floor": floors,
+               # What sets that floor: the inferred clouds, or the baseline's particle subset.
+               "floor_source": "particle subset" if cfg.dynamics.data.source == "particles" else "inferred clouds",
                "quantities": list(st.quantities),
                "timings": stage_timings(cfg, dyn, results, engine_times, engine_name, st.pts_dir),
                "stability": stiff, "avg_neighbours": dyn.get("avg_neighbours"), "radius_m": dyn.get("radius_m"),

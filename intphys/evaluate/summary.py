@@ -106,6 +106,7 @@ def summary_numbers(metrics: dict) -> dict:
         "late_chamfer": {s: v.get("late_chamfer_mean") for s, v in ours.items()},
         "copy_last_late_chamfer": {s: v.get("late_chamfer_mean") for s, v in base.items()},
         "floor_late_chamfer": {s: _mean(f["late_chamfer"].values()) for s, f in metrics["perception_floor"].items()},
+        "floor_source": metrics.get("floor_source", "inferred clouds"),
         "motion_ratio": {s: v.get("motion_ratio") or {} for s, v in ours.items()},
         "quantity_last_error": {s: {n: q["last_abs_error"] for n, q in v.get("quantities", {}).items()}
                                 for s, v in ours.items()},

@@ -211,6 +211,9 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
         _positive_int(r, key)
 
 
+CHECKPOINT_METRICS = ("val/loss", "val/late_chamfer")
+
+
 def validate_dynamics(d: DictConfig) -> None:
     """Every dynamics key the training recipe reads (docs/dynamics.md)."""
     for group in (d.network, d.module, d.data):
@@ -242,8 +245,13 @@ def validate_dynamics(d: DictConfig) -> None:
     _positive_int(d.data, "num_workers", minimum=0)
     _optimizer(d.optimizer)
     _optional_positive_float(d, "max_time_s")
+    _optional_positive_int(d, "max_steps")
     _optional_positive_int(d, "num_threads")
     _optional_positive_int(d, "eval_horizon")
+    _one_of(d, "checkpoint_metric", CHECKPOINT_METRICS)
+    if d.checkpoint_metric != "val/loss" and d.data.source != "particles":
+        raise ConfigError(f"invalid config: dynamics.checkpoint_metric={d.checkpoint_metric} scores rollouts "
+                          f"with the simulator's particles; allowed with dynamics.data.source=inferred: val/loss")
 
 
 def validate_epochs(d: DictConfig, sc: DictConfig) -> None:

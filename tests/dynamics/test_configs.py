@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from intphys.dynamics import stage
@@ -57,3 +59,31 @@ def test_observed_history_needs_particles(make_cfg):
     cfg = make_cfg(["dynamics.module.observed_history=true"])
     with pytest.raises(ConfigError, match="source=particles"):
         stage.build_datamodule(cfg, None, None)
+
+
+def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particles(make_cfg):
+    from omegaconf import open_dict
+
+    from intphys.shared.config import ConfigError, validate_dynamics
+
+    base = make_cfg([])
+    without = make_cfg([])
+    with open_dict(without):
+        del without.dynamics["checkpoint_metric"]
+    # The keys added later keep the models cached before them valid at their neutral values ...
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
+    with open_dict(without):
+        del without.dynamics["max_steps"]
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
+    assert stage.dynamics_key(make_cfg(["dynamics.max_steps=500"]), "p") != stage.dynamics_key(base, "p")
+    # ... and any other value is another model.
+    gt = make_cfg(["baseline=gt_particles"])
+    other = make_cfg(["baseline=gt_particles", "dynamics.checkpoint_metric=val/loss"])
+    assert stage.dynamics_key(gt, "p") != stage.dynamics_key(other, "p")
+    validate_dynamics(gt.dynamics)
+    with pytest.raises(ConfigError, match="dynamics.checkpoint_metric=val/late_chamfer.*allowed with "
+                                          "dynamics.data.source=inferred: val/loss"):
+        validate_dynamics(make_cfg(["dynamics.checkpoint_metric=val/late_chamfer"]).dynamics)
+    with pytest.raises(ConfigError, match=re.escape("dynamics.checkpoint_metric='val/psnr'; "
+                                                    "allowed: val/loss | val/late_chamfer")):
+        validate_dynamics(make_cfg(["dynamics.checkpoint_metric=val/psnr"]).dynamics)

@@ -82,6 +82,23 @@ def test_short_run_writes_checkpoint_events_and_reuses_them(synthetic, scene):
     assert again == json.loads(json.dumps(summary))
 
 
+def test_step_budget_stops_training_and_rollout_score_picks_the_checkpoint(synthetic):
+    """``dynamics.max_steps`` ends training at that optimizer step whatever the machine's
+    speed; ``checkpoint_metric=val/late_chamfer`` keeps the epoch whose validation
+    rollouts scored best (the probe's curve), not the last or the lowest-loss one."""
+    cfg = synthetic("granular_push", ["baseline=gt_particles", "dynamics.epochs=50", "dynamics.max_steps=7",
+                                      "+trainer.limit_train_batches=3",
+                                      "dynamics.checkpoint_metric=val/late_chamfer"])
+    summary = stage.run(cfg)
+    assert summary["steps"] == 7
+    rows = (Path(summary["checkpoint"]).parent / "curve.csv").read_text().strip().splitlines()[1:]
+    late = [float(r.split(",")[4]) for r in rows]
+    best = torch.load(summary["checkpoint"], map_location="cpu", weights_only=False)
+    monitor = next(v for k, v in best["callbacks"].items() if "ModelCheckpoint" in k and v.get("monitor"))
+    assert monitor["monitor"] == "val/late_chamfer"
+    assert float(monitor["best_model_score"]) == pytest.approx(min(late), rel=1e-5)
+
+
 def test_nan_loss_is_reported_with_episode_and_frames(synthetic, monkeypatch):
     cfg = synthetic("fluid_pour", ["debug=fast"])
     real_build = stage.build_simulator

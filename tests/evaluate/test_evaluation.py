@@ -16,7 +16,7 @@ from intphys.evaluate.motion import above_floor, perception_floor, summarise_flo
 from intphys.evaluate.quantities import resolve
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollouts import free_classes, hold_last, run_rollout, score_step
-from intphys.evaluate.stage import start_cloud
+from intphys.evaluate.stage import floor_clouds, start_cloud
 from intphys.evaluate.summary import aggregate, score_episode, summarise_method, summary_numbers, versus_copy_last
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
@@ -212,8 +212,6 @@ def test_particle_baseline_subset_matches_training(pour):
     for source=particles (needs ``intphys.dynamics.data.particle_subset``)."""
     import intphys.dynamics.data as pc
 
-    if not hasattr(pc, "particle_subset"):
-        pytest.skip("intphys.dynamics.data.particle_subset not there yet")
     cfg = pour
     with open_dict(cfg):
         cfg.dynamics.data.source, cfg.dynamics.data.max_particles = "particles", 20
@@ -224,3 +222,20 @@ def test_particle_baseline_subset_matches_training(pour):
     p, _ = start_cloud(cfg, None, read_episode(path, images=False), free_classes(index.classes, index.materials),
                        path.stem)
     assert len(p) == 20 and (p == served.frames[0][0]).all()
+
+
+def test_subset_floor_is_the_baseline_subset_moved_exactly():
+    """For the ground-truth-particle baseline the floor is its own particle subset at every
+    frame: the sampling error alone, below copy-last's score on moving grains."""
+    ep = pushed_grains(6)
+    cfg = OmegaConf.create({"seed": 3, "dynamics": {"data": {"source": "particles", "max_particles": 6}},
+                            "scenario": {"materials": ["granular"]}})
+    clouds = floor_clouds(cfg, None, ep, "env1_0001")
+    p0, _ = start_cloud(cfg, None, ep, {1: "granular"}, "env1_0001")
+    assert len(clouds) == len(ep.positions) and (clouds[0][0] == p0).all()
+    floor = perception_floor(clouds, ep.positions, ep.class_id, {1: "granular"}, 5)["granular"]
+    still = perception_floor([(p0, clouds[0][1])] * 6, ep.positions, ep.class_id, {1: "granular"}, 5)["granular"]
+    assert floor[1].all() and floor[0].mean() < still[0].mean() and floor[0][-1] < still[0][-1]
+    inferred = [(np.zeros((1, 3)), np.ones(1, np.int64))] * 6
+    cfg.dynamics.data.source = "inferred"
+    assert floor_clouds(cfg, inferred, ep, "env1_0001") is inferred
