@@ -170,3 +170,12 @@ def test_fps_ratio_factor_per_scene():
         del shake.scale.fps_ratio_factor["default"]
     with pytest.raises(ConfigError, match="scale.fps_ratio_factor.*an entry for scenario 'fluid_cube_shake' or 'default'"):
         validate(shake)
+
+
+def test_a_scene_may_settle_longer_than_the_default(make_cfg):
+    from intphys.shared.config import settle_frames
+
+    assert settle_frames(make_cfg(["scenario=granular_push"])) == 20
+    assert settle_frames(make_cfg(["scenario=fluid_pour", "generate.settle_frames=7"])) == 7
+    with pytest.raises(ConfigError, match="scenario.settle_frames=-1"):
+        validate(make_cfg(["scenario=granular_push", "scenario.settle_frames=-1"]))

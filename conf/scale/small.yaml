@@ -74,9 +74,12 @@ dynamics:
   optimizer:
     lr: 3.0e-4                  # 1e-3 swung the motion ratio between -0.7 and 0.3 from epoch to epoch
   scheduler: null               # epochs last seconds here: a plateau rule in epochs would stop the learning within a minute
-  # The wall-clock budget decides (Lightning Timer; the best checkpoint is kept); the
-  # epoch cap only bounds a fast machine. 240 s: the ground-truth-particle model reached
-  # its validation motion ratio of ~1 within it (docs/dynamics.md, the training curve).
-  epochs: 200
-  max_time_s: 240
+  # A budget of optimizer steps, the same for every scene and method, so a run trains the
+  # same model on any machine. It was 240 s of wall clock (Lightning Timer): on the
+  # 2-core machine of 2026-12-15 FluidPour made 837 steps in them and poured (validation
+  # motion ratio 0.7-1.0); on one 2.6x slower (2026-12-16) the same 240 s bought 319 steps
+  # and a model that did not (0.09; docs/dynamics.md, "Budget"). 840 keeps the first.
+  epochs: 200                   # only bounds the steps: 840 steps end first
+  max_steps: 840
+  max_time_s: null
   num_threads: 2                # hundreds of points per cloud now: the second core pays

@@ -24,6 +24,11 @@ pusher:
   thickness: 0.15
   speed_m_s: 0.15
 frame_dt: 0.0333333
+# Frames the pile settles, pusher still, before frame 0 (generate.settle_frames, 5, for the
+# other scenes): after 5 the small-scale piles were still falling at frame 0 (grains 2.8
+# mm/frame down, 5.7-8.8 mm/frame in all), so a rollout from zero history, which assumes
+# matter at rest, started wrong (docs/simulation.md).
+settle_frames: 20
 settings:
   env1: {split: interpolate, grains: 2197}
   env2: {split: interpolate, grains: 4032}

@@ -71,6 +71,8 @@ def radius_m(cfg: DictConfig) -> float:
 # Keys added to ``dynamics`` after models were cached: at these values they enter no key,
 # so the models trained before them stay valid; any other value makes a new key.
 KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None}
+# Keys that set how fast a model trains, not which model: in no key.
+KEYS_NOT_HASHED = ("num_threads",)
 
 
 def dynamics_key(cfg: DictConfig, source_key: str) -> str:
@@ -80,6 +82,8 @@ def dynamics_key(cfg: DictConfig, source_key: str) -> str:
     for name, neutral in KEYS_HASHED_ONLY_WHEN_SET.items():
         if d.get(name, neutral) == neutral:
             d.pop(name, None)
+    for name in KEYS_NOT_HASHED:
+        d.pop(name, None)
     return config_key(d, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
                       source_key, cfg.seed) + fast_dev_run_suffix(cfg)
 

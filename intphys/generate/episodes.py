@@ -23,7 +23,7 @@ from intphys.generate.raycast import MultiViewRenderer, boxes_mesh, render_opaci
 from intphys.generate.scenes import SettingSpec, make_scene, shape_poses
 from intphys.generate.stability import check_episode
 from intphys.shared.cameras import camera_rig
-from intphys.shared.config import n_views
+from intphys.shared.config import n_views, settle_frames
 from intphys.shared.dataset import dataset_root, generation_key, write_json_atomic
 from intphys.shared.episode import CorruptEpisodeError, Episode, read_attrs, write_episode
 
@@ -164,7 +164,7 @@ def generate_dataset(cfg: DictConfig) -> dict:
                 # The same random stream on every attempt: only the step size changes.
                 rng = np.random.default_rng(episode_seed(int(cfg.data_seed), s_idx, i))
                 ep = scene.sample_episode(spec, rng, T, speed_factor=float(gen.speed_factor))
-                sim = engine.run(ep, settle_frames=int(gen.settle_frames))
+                sim = engine.run(ep, settle_frames=settle_frames(cfg))
                 episode, render_time = assemble_episode(cfg, spec, ep, sim, renderer, rng)
                 report = check_episode(sim.particles, spec.dt, spec.bounds, spec.particles.size,
                                        container_walls(spec, episode), gen.checks, engine.n_particles)

@@ -271,6 +271,13 @@ def dynamics_epochs(d: DictConfig, sc: DictConfig) -> int:
 ENGINES = ("genesis", "analytic")
 
 
+def settle_frames(cfg: DictConfig) -> int:
+    """Frames the matter settles before frame 0: the scene's own (``scenario.settle_frames``)
+    where it has one, else ``generate.settle_frames``."""
+    own = cfg.scenario.get("settle_frames")
+    return int(cfg.generate.settle_frames if own is None else own)
+
+
 def validate_generate(g: DictConfig) -> None:
     _one_of(g, "engine", ENGINES)
     _positive_int(g, "settle_frames", minimum=0)
@@ -309,6 +316,8 @@ def validate_scenario(sc: DictConfig) -> None:
     _require("rigid" in sc.materials or not sc.cubes, "scenario.cubes", sc.cubes,
              "false unless 'rigid' is among scenario.materials")
     _positive_float(sc, "frame_dt")
+    if sc.get("settle_frames") is not None:
+        _positive_int(sc, "settle_frames", minimum=0)
     _positive_float(sc, "delta")
     _positive_float(sc, "d_min")
     _require(0 < sc.fps_ratio <= 1, "scenario.fps_ratio", sc.fps_ratio, "a number in (0, 1]")
