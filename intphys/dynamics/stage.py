@@ -271,7 +271,8 @@ def _run_dynamics(cfg: DictConfig) -> dict:
         from lightning.pytorch.callbacks import Timer
         extra.append(Timer(duration={"seconds": float(cfg.dynamics.max_time_s)}, interval="step"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=dynamics_epochs(cfg.dynamics, cfg.scenario), monitor=cfg.dynamics.get("checkpoint_metric", "val/loss"),
+    trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=dynamics_epochs(cfg.dynamics, cfg.scenario),
+                           monitor=cfg.dynamics.get("checkpoint_metric", "val/loss"),
                            max_steps=int(cfg.dynamics.get("max_steps") or -1), extra_callbacks=extra)
     t0 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=None if fast else resume_checkpoint(out_dir))
