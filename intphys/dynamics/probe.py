@@ -99,7 +99,8 @@ class RolloutProbe(L.Callback):
         scores = self.measure(pl_module.simulator)
         pl_module.train(was_training)
         elapsed = time.perf_counter() - self.t0 if self.t0 else 0.0
-        for name, value in {**scores, "train_time_s": elapsed, "copy_last_late_chamfer": self.copy_last_late_chamfer}.items():
+        logged = {**scores, "train_time_s": elapsed, "copy_last_late_chamfer": self.copy_last_late_chamfer}
+        for name, value in logged.items():
             pl_module.log(f"val/{name}", value)
         if self.out_csv is not None and trainer.is_global_zero:     # under DDP every rank scores, one writes
             new = not self.out_csv.exists()
