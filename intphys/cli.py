@@ -14,6 +14,7 @@ import warnings
 import hydra
 from omegaconf import DictConfig
 
+from intphys.evaluate.motion import floor_name
 from intphys.evaluate.quantities import QUANTITIES
 from intphys.generate.scenes import make_scene
 from intphys.shared.compose import CONF_DIR
@@ -96,8 +97,7 @@ def motion_summary(ev: dict) -> list[str]:
     """The evaluation's late-third Chamfer, motion ratio and scene-quantity error, per split."""
     if "late_chamfer" not in ev:
         return []
-    floor = "subset floor" if ev.get("floor_source") == "particle subset" else "perception floor"
-    lines = [f"late-third Chamfer    learned    copy-last  {floor:>16}"]
+    lines = [f"late-third Chamfer    learned    copy-last  {floor_name(ev.get('floor_source')):>16}"]
     for split, v in ev.get("late_chamfer", {}).items():
         lines.append(f"  {split:<18} {_fmt(v):>9}  {_fmt(ev['copy_last_late_chamfer'].get(split)):>9}"
                      f"  {_fmt(ev['floor_late_chamfer'].get(split)):>16}")

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from intphys.evaluate import plots
+from intphys.evaluate.motion import floor_name
 from intphys.evaluate.rollouts import RolloutResult
 from intphys.shared.episode import Episode
 from intphys.shared.training import make_logger
@@ -65,16 +66,11 @@ def _quantity_figure(metrics: dict, name: str, path: Path, title: str) -> np.nda
     return plots.error_curves(curves, f"{name} ({unit})", title, path, refs)
 
 
-def floor_label(metrics: dict) -> str:
-    """'perception floor' (inferred clouds) or 'subset floor' (the baseline's particle subset)."""
-    return "subset floor" if metrics.get("floor_source") == "particle subset" else "perception floor"
-
-
 def make_figures(cfg, metrics: dict, videos: dict[str, VideoInput], bounds: np.ndarray, out_dir: Path) -> dict:
     """Every figure of the report: ``{name: (path, RGB array or GIF frames)}``."""
     figs = {}
     scene = cfg.scenario.name
-    label = floor_label(metrics)
+    label = floor_name(metrics.get("floor_source"))
     floor = {f"{label} / {s}": np.array(f["per_step"], dtype=float)
              for s, f in metrics["perception_floor"].items() if f["per_step"]}
     for key, ylabel, what, refs in (("chamfer_per_step", "Chamfer (m)", "Chamfer", floor),
@@ -134,7 +130,7 @@ def log_tensorboard(cfg, metrics: dict, figures: dict) -> None:
                     if val is not None:
                         tb.add_scalar(f"eval/{s}/{m}/{key}/{mat}", val, 0)
     for s, f in metrics["perception_floor"].items():
-        _add_curve(tb, f"eval/{s}/{floor_label(metrics).replace(' ', '_')}", f["per_step"])
+        _add_curve(tb, f"eval/{s}/{floor_name(metrics.get('floor_source')).replace(' ', '_')}", f["per_step"])
     for name, (_, img) in figures.items():
         if img.ndim == 3:
             tb.add_image(f"eval/{name}", img, dataformats="HWC")

@@ -31,6 +31,10 @@ import numpy as np
 from intphys.evaluate.rollouts import material_ids
 from intphys.shared.pointsets import late_start, matched_chamfer
 
+# What sets the floor (``floor_source`` in metrics.json) -> the name the report, the plots
+# and the CLI give it.
+FLOOR_NAMES = {"inferred clouds": "perception floor", "particle subset": "subset floor"}
+
 Series = tuple[np.ndarray, np.ndarray]   # values (H,) and valid (H,) bool: one score over one rollout
 
 
@@ -82,6 +86,12 @@ def score_motion(pred: np.ndarray, pred_class: np.ndarray, start: np.ndarray, tr
             m.chamfer[k] = matched_chamfer(p[k], q[k + 1])
         out[material] = m
     return out
+
+
+def floor_name(floor_source: str | None) -> str:
+    """'perception floor' (inferred clouds, also when unknown) or 'subset floor' (the
+    ground-truth-particle baseline's own particle subset)."""
+    return FLOOR_NAMES.get(floor_source or "inferred clouds", "perception floor")
 
 
 def perception_floor(clouds: list[tuple[np.ndarray, np.ndarray]], truth: np.ndarray, truth_class: np.ndarray,
