@@ -19,3 +19,25 @@ def test_quick_run_prints_the_table(bench, header, capsys):
     assert header in out
     table = [line for line in out.splitlines() if line.startswith("| ") and "---" not in line]
     assert len(table) >= 2, out        # the header and at least one measured row
+
+
+def test_sim_threads_table_reports_speed_ratio_and_spread(monkeypatch, capsys):
+    """The Genesis child processes are replaced by a stand-in (each costs a Genesis start-up):
+    two threads twice as fast, and their repeats 1 mm apart; one thread bit-identical."""
+    import numpy as np
+
+    from benchmarks import bench_sim_threads
+
+    def fake_child(scenario, scale, setting, frames, threads, out):
+        repeat = int(out.stem.rsplit("_", 1)[1])
+        cloud = np.zeros((frames, 4, 3), np.float32)
+        if threads == 2:
+            cloud[:, :, 0] += 1e-3 * repeat
+        np.save(out, cloud)
+        return {"sim_s": 10.0 / threads, "particles": 4}
+
+    monkeypatch.setattr(bench_sim_threads, "run_child", fake_child)
+    bench_sim_threads.main(["--scenes", "granular_push", "--frames", "3"])
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| granular_push")]
+    assert rows == ["| granular_push | 4 | 1 | 10.0 | 1.00x | 0 | 0 |",
+                    "| granular_push | 4 | 2 | 5.0 | 0.50x | 0.001 | 0.001 |"]

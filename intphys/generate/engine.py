@@ -22,12 +22,20 @@ from intphys.generate.scenes import JOINTS, EpisodeSpec, SettingSpec
 _GS_READY = False
 
 
+# Quadrants CPU threads unless QD_NUM_THREADS is set. One thread makes a run
+# bit-reproducible: with more, the SPH solver's parallel sums change order from run to
+# run, and a pour's splash turns that rounding into centimetres within 10-15 frames. Two
+# threads were at most 10 % faster on the 2-core machine (docs/simulation.md,
+# "Determinism"; python -m benchmarks.bench_sim_threads).
+DEFAULT_SIM_THREADS = 1
+
+
 def init_genesis(device: str = "cpu", seed: int = 0) -> None:
     """Initialise Genesis once per process (CPU backend unless a GPU is asked for)."""
     global _GS_READY
     if _GS_READY:
         return
-    os.environ.setdefault("QD_NUM_THREADS", str(os.cpu_count() or 1))
+    os.environ.setdefault("QD_NUM_THREADS", str(DEFAULT_SIM_THREADS))
     import genesis as gs
 
     backend = gs.gpu if device in ("cuda", "gpu") else gs.cpu

@@ -66,11 +66,17 @@ def test_tiny_dataset_of_every_scene(datasets, scenario):
 
 @pytest.mark.slow
 def test_same_seed_same_arrays():
-    """Two fresh builds of a setting give bit-identical episodes for the same seed.
+    """Two fresh builds of a setting give bit-identical episodes for the same seed, on one
+    Quadrants CPU thread (the default, ``engine.DEFAULT_SIM_THREADS``).
 
-    (Re-running on an engine that already ran an episode differs in the last float bits:
-    ``scene.reset()`` keeps the SPH neighbour order of the previous run; see
-    docs/simulation.md.)"""
+    With more threads the SPH solver's parallel sums change order from run to run (on CI,
+    at two threads, two builds were 1.6e-7 m apart after 8 frames). Re-running on an
+    engine that already ran an episode differs alike (``scene.reset()`` keeps the
+    previous run's SPH neighbour order). See docs/simulation.md, "Determinism"."""
+    import os
+
+    from intphys.generate.engine import DEFAULT_SIM_THREADS
+
     cfg = compose_cfg(["scenario=fluid_cube_shake"])
     spec = make_scene(cfg.scenario).build_setting(cfg.scale, "env3")
     runs = []
@@ -78,8 +84,14 @@ def test_same_seed_same_arrays():
         engine = GenesisSetting(spec)
         ep = make_scene(cfg.scenario).sample_episode(spec, np.random.default_rng(11), 8)
         runs.append(engine.run(ep, settle_frames=2))
+    threads = os.environ.get("QD_NUM_THREADS")
+    assert threads == str(DEFAULT_SIM_THREADS), f"QD_NUM_THREADS={threads} set outside: unset it for this test"
     np.testing.assert_array_equal(runs[0].particles, runs[1].particles)
     np.testing.assert_array_equal(runs[0].cube_pos, runs[1].cube_pos)
+    # Another seed gives another episode: the equality above is not that of a frozen scene.
+    other = make_scene(cfg.scenario).sample_episode(spec, np.random.default_rng(12), 8)
+    moved = GenesisSetting(spec).run(other, settle_frames=2)
+    assert np.abs(moved.particles[-1] - runs[0].particles[-1]).max() > 1e-3
 
 
 @pytest.mark.slow
