@@ -22,7 +22,12 @@ Node features (F_v = 3 n_s + types): the n_s most recent velocities and the type
   ``init_history`` lets a ground-truth-particle baseline start from observed velocities.
 
 Edge features (F_e = 4 + 2 types): relative position (receiver - sender) / delta, its
-length / delta, and both type one-hots. No absolute position enters anywhere, so
+length / delta, and both type one-hots. ``shape_pose`` says where a shape point sits in
+the graph (its edges and relative positions) for the step t -> t+1: ``current`` at its
+pose of frame t (DPI-Net), ``next`` at its pose of frame t+1, which is known (the action).
+With ``next`` the free points the shape will reach in this step get its edges, and a
+point the shape would overlap sees it as inside: a pusher moving 3 cm per step against a
+2.1 cm radius otherwise reaches some grains only after it has passed them. No absolute position enters anywhere, so
 shifting the whole scene shifts the prediction (translation equivariance).
 
 Integration (semi-implicit Euler, as learned simulators do): the decoder outputs a
@@ -52,6 +57,7 @@ from torch import nn
 
 from intphys.dynamics.graph import build_graph, connected_components
 from intphys.dynamics.rigid import rigid_projection
+from intphys.shared.config import SHAPE_POSES
 from intphys.shared.materials import class_materials
 
 
@@ -113,6 +119,8 @@ class ParticleSimulator(nn.Module):
         shape_velocities: shape points carry their velocities (momentum passing). False
             zeroes them (the no-momentum ablation): shapes still send edges, with
             positions and type only, so motion reaches the matter by contact alone.
+        shape_pose: ``current`` (frame t) or ``next`` (frame t+1): the shape pose that
+            builds the edges and relative positions of the step t -> t+1 (module docstring).
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
     can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
     also buffers.
@@ -123,10 +131,12 @@ class ParticleSimulator(nn.Module):
                  bounds: Sequence[Sequence[float]],
                  rigid_link_radius: float | None = None, shape_spacing: float | None = None,
                  feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1,
-                 shape_velocities: bool = True):
+                 shape_velocities: bool = True, shape_pose: str = "current"):
         super().__init__()
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
+        if shape_pose not in SHAPE_POSES:
+            raise ValueError(f"shape_pose={shape_pose!r}; allowed: {', '.join(SHAPE_POSES)}")
         self.config = {
             "classes": list(classes), "materials": list(materials), "n_history": int(n_history),
             "radius": float(radius), "max_neighbours": int(max_neighbours), "network": {**network},
@@ -137,7 +147,10 @@ class ParticleSimulator(nn.Module):
             "gravity": None if gravity is None else [float(g) for g in gravity],
             "frame_stride": int(frame_stride),
             "shape_velocities": bool(shape_velocities),
+            "shape_pose": shape_pose,
         }
+        # -1: the shape's pose of frame t+1 in the (n_s + 1)-frame window; -2: of frame t.
+        self._pose_index = -1 if shape_pose == "next" else -2
         if int(frame_stride) < 1:
             raise ValueError(f"frame_stride={frame_stride}; allowed: an integer >= 1")
         self.frame_stride = int(frame_stride)
@@ -222,7 +235,7 @@ class ParticleSimulator(nn.Module):
         N = len(state.pos)
         if N == 0:
             return state
-        graph = build_graph(state.pos, state.batch, shape_window[-2], shape_batch, float(self.radius),
+        graph = build_graph(state.pos, state.batch, shape_window[self._pose_index], shape_batch, float(self.radius),
                             self.max_neighbours, n_samples)
         # Shape points out of every free point's reach send nothing: leaving them out of
         # the network changes no output and saves their encoding and propagation.
@@ -232,7 +245,7 @@ class ParticleSimulator(nn.Module):
         if not self.shape_velocities:
             shape_hist = torch.zeros_like(shape_hist)
         types = torch.cat([state.kind, state.kind.new_full((len(used),), self.shape_type)])
-        pos_all = torch.cat([state.pos, window[-2]])
+        pos_all = torch.cat([state.pos, window[self._pose_index]])
         x_v = self.node_features(torch.cat([state.hist, shape_hist]), types)
         x_e = self.edge_features(pos_all, types, graph.recv, send)
         out = self.network(x_v, x_e, graph.recv, send, n_out=N)

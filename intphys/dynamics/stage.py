@@ -70,7 +70,7 @@ def radius_m(cfg: DictConfig) -> float:
 
 # Keys added to ``dynamics`` after models were cached: at these values they enter no key,
 # so the models trained before them stay valid; any other value makes a new key.
-KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None}
+KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None, "shape_pose": "current"}
 # Keys that set how fast a model trains, not which model: in no key.
 KEYS_NOT_HASHED = ("num_threads",)
 
@@ -139,7 +139,8 @@ def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> P
         bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
         rigid_link_radius=g.rigid_link_radius * radius, shape_spacing=g.shape_spacing * radius,
         feature_clip=g.feature_clip, gravity=[0.0, 0.0, -1.0] if d.gravity_prior else None,
-        frame_stride=frame_stride(cfg), shape_velocities=bool(d.shape_velocities))
+        frame_stride=frame_stride(cfg), shape_velocities=bool(d.shape_velocities),
+        shape_pose=str(d.shape_pose))
 
 
 def median_spacing(episodes: Sequence[EpisodeClouds], max_frames: int = 64) -> float | None:

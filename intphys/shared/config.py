@@ -212,6 +212,8 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
 
 
 CHECKPOINT_METRICS = ("val/loss", "val/late_chamfer")
+# dynamics.shape_pose: the frame whose shape pose builds the graph of a step (physics.py).
+SHAPE_POSES = ("current", "next")
 
 
 def validate_dynamics(d: DictConfig) -> None:
@@ -222,6 +224,7 @@ def validate_dynamics(d: DictConfig) -> None:
     _positive_int(d, "frame_stride")
     _bool(d, "gravity_prior")
     _bool(d, "shape_velocities")
+    _one_of(d, "shape_pose", SHAPE_POSES)
     for key in ("hidden", "steps", "encoder_layers"):
         _positive_int(d.network, key)
     for key in ("encoder_final_relu", "layer_norm"):

@@ -202,3 +202,23 @@ def test_without_shape_velocities_only_the_shapes_motion_is_hidden():
     assert on.config["shape_velocities"] and not off.shape_velocities
     torch.testing.assert_close(rollout(off, pts, cls, [moving], horizon=1), rollout(off, pts, cls, [static], horizon=1))
     assert (rollout(on, pts, cls, [moving], horizon=1) - rollout(on, pts, cls, [static], horizon=1)).abs().max() > 1e-5
+
+
+def test_shape_pose_next_gives_edges_from_where_the_shape_moves_to():
+    """A plate far out of reach at frame 0 that moves next to the points by frame 1: with
+    ``shape_pose=current`` the first step does not see it (the same prediction as a plate
+    resting far away), with ``next`` it does; the pose is kept in the config."""
+    pts, cls, _ = scene()
+    plate = torch.rand(25, 3, generator=torch.Generator().manual_seed(1)) * torch.tensor([0.3, 0.3, 0.0])
+    far = plate + torch.tensor([-2.0, 0.0, 0.28])                 # 2 m away: 20 radii
+    near = plate + torch.tensor([-0.05, -0.05, 0.28])            # just below the points
+    arriving, resting = torch.stack([far, near]), torch.stack([far, far])
+    current = small_simulator(bounds=WIDE).eval()
+    ahead = small_simulator(bounds=WIDE, shape_pose="next").eval()
+    assert ahead.config["shape_pose"] == "next" and current.config["shape_pose"] == "current"
+    torch.testing.assert_close(rollout(current, pts, cls, [arriving], horizon=1),
+                               rollout(current, pts, cls, [resting], horizon=1))
+    assert (rollout(ahead, pts, cls, [arriving], horizon=1)
+            - rollout(ahead, pts, cls, [resting], horizon=1)).abs().max() > 1e-5
+    with pytest.raises(ValueError, match="shape_pose='previous'; allowed: current, next"):
+        small_simulator(shape_pose="previous")
