@@ -21,8 +21,10 @@ dynamics:
     # 648 small-scale FluidPour particles took 1.3 s against 0.4 s at 300, and 300 reached
     # a validation motion ratio of 1.10 in 4 minutes (docs/dynamics.md).
     max_particles: ${scale.gt_max_particles}
-    horizon: 2
-    burn_in: false              # observed history already gives the true start state
+    # Training windows: 2 steps from the observed history at any frame, unless the scene
+    # asks for burn-in windows (scenario.gt_particles; GranularPush: from frame 0, 3 steps).
+    horizon: ${oc.select:scenario.gt_particles.horizon,2}
+    burn_in: ${oc.select:scenario.gt_particles.burn_in,false}
   loss:
     chamfer_weight: 0.0
     spacing_weight: 0.0

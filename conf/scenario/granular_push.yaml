@@ -29,6 +29,16 @@ frame_dt: 0.0333333
 # mm/frame down, 5.7-8.8 mm/frame in all), so a rollout from zero history, which assumes
 # matter at rest, started wrong (docs/simulation.md).
 settle_frames: 20
+# The ground-truth-particle baseline (conf/baseline/gt_particles.yaml) trains on burn-in
+# windows here: from frame 0, at rest, rolled out on its own predictions to t0, then 3
+# steps with a loss. From observed history at any frame it learned that grains keep
+# moving, not that the pusher starts them: from rest it moved grains 2 cm from the pusher
+# 5 mm a step against the simulator's 20, and its rollouts let the pusher pass through
+# the pile (test motion ratio 0.21). Burn-in: 0.83, late Chamfer 0.78x copy-last's
+# instead of 1.05x (docs/dynamics.md, "The oracle on GranularPush").
+gt_particles:
+  burn_in: true
+  horizon: 3
 settings:
   env1: {split: interpolate, grains: 2197}
   env2: {split: interpolate, grains: 4032}

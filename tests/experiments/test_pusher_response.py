@@ -1,0 +1,64 @@
+"""experiments/pusher_response.py: one model step from observed motion and from rest,
+binned by the distance to the shapes, against hand-computed displacements."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from experiments.pusher_response import bin_name, main, response, step_response
+from intphys.dynamics.inference import SIMULATOR_KEY
+from intphys.dynamics.physics import ParticleSimulator
+from intphys.shared.dataset import DatasetIndex
+
+
+def persistence_model(classes, materials) -> ParticleSimulator:
+    """A model that predicts no change of motion: its decoder outputs zero, so a step
+    moves every point by its own last velocity (its observed one, or 0 at rest)."""
+    torch.manual_seed(0)
+    sim = ParticleSimulator(classes=classes, materials=materials, n_history=3, radius=0.1, max_neighbours=16,
+                            network={"_target_": "intphys.dynamics.network.EncodePropagateDecode",
+                                     "hidden": 16, "steps": 2},
+                            vel_scale=0.01, acc_scale=0.01, bounds=[[-5.0] * 3, [5.0] * 3])
+    last = sim.network.decoder[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()
+    return sim.eval()
+
+
+def test_a_cloud_at_constant_speed_moves_with_observed_history_and_not_from_rest():
+    model = persistence_model(["background", "granular", "pusher"], ["granular"])
+    T, speed = 6, 0.01                                              # 1 cm per model step along x
+    near = np.array([[0.0, 0.0, 0.0], [0.0, 0.01, 0.0]])           # 1 cm from the plate
+    far = np.array([[0.0, 0.1, 0.0]])                               # 10 cm from it
+    base = np.concatenate([near, far]).astype(np.float32)
+    points = np.stack([base + [speed * t, 0, 0] for t in range(T)]).astype(np.float32)
+    plate = np.stack([np.array([[-0.01, 0.0, 0.0], [-0.01, 0.01, 0.0]]) + [speed * t, 0, 0]
+                      for t in range(T)]).astype(np.float32)
+    out = step_response(model, points, np.ones(3, np.int64), [plate], k=3)
+    assert set(out) == {bin_name(0.0, 0.02), bin_name(0.08, np.inf)}
+    for rows in out.values():
+        (observed, zero, simulator), = rows
+        assert observed == pytest.approx(0.01, abs=1e-6)
+        assert zero == pytest.approx(0.0, abs=1e-6)
+        assert simulator == pytest.approx(0.01, abs=1e-6)
+
+
+def test_the_table_from_a_checkpoint_and_its_dataset(pour, tmp_path, capsys):
+    index = DatasetIndex.from_config(pour)
+    model = persistence_model(index.classes, index.materials)
+    ckpt = index.root / "dynamics" / "persistence" / "best.ckpt"
+    ckpt.parent.mkdir(parents=True)
+    torch.save({SIMULATOR_KEY: model.config,
+                "state_dict": {f"simulator.{k}": v for k, v in model.state_dict().items()}}, ckpt)
+    table = response(ckpt, split="train", episodes=2, min_motion=0.0)
+    assert table, "the analytic pour moves: some step must be measured"
+    for observed, zero, simulator in table.values():
+        assert zero == pytest.approx(0.0, abs=1e-6)                 # at rest and no change of motion: no motion
+        assert np.isfinite([observed, simulator]).all()
+    main([str(ckpt), "--episodes", "1", "--min-motion", "0"])
+    assert "| distance to the shapes | history: observed (mm)" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="no step of the train split moves more than 100.0 m"):
+        main([str(ckpt), "--episodes", "1", "--min-motion", "100"])
