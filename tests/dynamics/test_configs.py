@@ -93,3 +93,14 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     with pytest.raises(ConfigError, match=re.escape("dynamics.checkpoint_metric='val/psnr'; "
                                                     "allowed: val/loss | val/late_chamfer")):
         validate_dynamics(make_cfg(["dynamics.checkpoint_metric=val/psnr"]).dynamics)
+
+
+def test_only_granular_push_trains_its_particle_baseline_on_burn_in_windows(make_cfg):
+    """scenario.gt_particles sets the baseline's windows per scene; a scene without it keeps
+    observed-history windows of 2 steps, and a command-line value still wins."""
+    push = make_cfg(["scenario=granular_push", "baseline=gt_particles"]).dynamics.data
+    pour = make_cfg(["scenario=fluid_pour", "baseline=gt_particles"]).dynamics.data
+    assert (push.burn_in, push.horizon) == (True, 3)
+    assert (pour.burn_in, pour.horizon) == (False, 2)
+    forced = make_cfg(["scenario=granular_push", "baseline=gt_particles", "dynamics.data.burn_in=false"])
+    assert forced.dynamics.data.burn_in is False

@@ -39,7 +39,9 @@ def test_windows_are_packed_and_complete(toy_dataset):
 
 
 def test_particle_source_has_correspondence_and_history(toy_dataset):
-    cfg, _ = toy_dataset(["scenario=granular_push", "baseline=gt_particles"], T=12)
+    # Windows from the observed history at any frame (GranularPush's baseline trains on
+    # burn-in windows by default: every one starts at frame 0, at rest).
+    cfg, _ = toy_dataset(["scenario=granular_push", "baseline=gt_particles", "dynamics.data.burn_in=false"], T=12)
     _, dm = datamodule(cfg, None)
     ds = dm.train_dataloader().dataset
     item = ds[3]                                   # t0 = 3: real history
