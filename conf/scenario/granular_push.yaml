@@ -32,8 +32,8 @@ settle_frames: 20
 # The ground-truth-particle baseline (conf/baseline/gt_particles.yaml) trains on burn-in
 # windows here: from frame 0, at rest, rolled out on its own predictions to t0, then 3
 # steps with a loss. From observed history at any frame it learned that grains keep
-# moving, not that the pusher starts them: from rest it moved grains 2 cm from the pusher
-# 5 mm a step against the simulator's 20, and its rollouts let the pusher pass through
+# moving, not that the pusher starts them: from rest it moved the grains within 2 cm of
+# the pusher 4.5 mm a step against the simulator's 21, and its rollouts let it pass through
 # the pile (test motion ratio 0.21). Burn-in: 0.83, late Chamfer 0.78x copy-last's
 # instead of 1.05x (docs/dynamics.md, "The oracle on GranularPush").
 gt_particles:

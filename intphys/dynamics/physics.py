@@ -25,10 +25,11 @@ Edge features (F_e = 4 + 2 types): relative position (receiver - sender) / delta
 length / delta, and both type one-hots. ``shape_pose`` says where a shape point sits in
 the graph (its edges and relative positions) for the step t -> t+1: ``current`` at its
 pose of frame t (DPI-Net), ``next`` at its pose of frame t+1, which is known (the action).
-With ``next`` the free points the shape will reach in this step get its edges, and a
-point the shape would overlap sees it as inside: a pusher moving 3 cm per step against a
-2.1 cm radius otherwise reaches some grains only after it has passed them. No absolute position enters anywhere, so
-shifting the whole scene shifts the prediction (translation equivariance).
+With ``next`` the free points the shape reaches in this step get its edges (a pusher
+moves up to 3 cm a step at small scale, the radius is 2.1 cm); on GranularPush's
+ground-truth-particle baseline it bought nothing (docs/dynamics.md). No absolute
+position enters anywhere, so shifting the whole scene shifts the prediction
+(translation equivariance).
 
 Integration (semi-implicit Euler, as learned simulators do): the decoder outputs a
 normalised acceleration a, and x_{t+1} = x_t + v_t + acc_scale * a with v_t the point's
