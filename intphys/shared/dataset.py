@@ -34,7 +34,8 @@ class MissingStageOutput(FileNotFoundError):
 # Scenario entries read only by perception/dynamics/evaluation: changing them must not regenerate data.
 # ``scene`` (the class path) is left out too: the scene's name (in the key) already says which
 # class built the data, and the path moved once without changing a byte of it.
-MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities", "dynamics_epochs", "scene")
+MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities", "dynamics_epochs", "scene",
+                            "gt_particles")
 
 
 def generation_key(cfg: DictConfig) -> str:
