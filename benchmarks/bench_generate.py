@@ -22,7 +22,7 @@ from intphys.generate.raycast import MultiViewRenderer, render_opacity
 from intphys.generate.scenes import make_scene
 from intphys.shared.cameras import camera_rig
 from intphys.shared.compose import compose_config
-from intphys.shared.config import n_views
+from intphys.shared.config import n_views, settle_frames
 from intphys.shared.episode import write_episode
 
 SCENES = ("fluid_pour", "fluid_cube_shake", "granular_push")
@@ -44,7 +44,7 @@ def bench(scenario: str, scale: str, setting: str, episodes: int, engine: str = 
     for i in range(episodes):
         rng = np.random.default_rng(i)
         ep = scene.sample_episode(spec, rng, int(sc_scale.frames))
-        sim = engine.run(ep, settle_frames=int(cfg.generate.settle_frames))
+        sim = engine.run(ep, settle_frames=settle_frames(cfg))
         fps.append(sim.particles.shape[0] / sim.wall_time_s)
         episode, rt = assemble_episode(cfg, spec, ep, sim, renderer, rng)
         render_ms.append(1000 * rt / sim.particles.shape[0])

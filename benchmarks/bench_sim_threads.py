@@ -30,6 +30,7 @@ import numpy as np
 from intphys.generate.engine import GenesisSetting
 from intphys.generate.scenes import make_scene
 from intphys.shared.compose import compose_config
+from intphys.shared.config import settle_frames
 scenario, scale, setting, frames, out = sys.argv[1:6]
 cfg = compose_config([f"scenario={scenario}", f"scale={scale}"], Path(tempfile.mkdtemp()))
 scene = make_scene(cfg.scenario)
@@ -37,7 +38,7 @@ spec = scene.build_setting(cfg.scale, setting)
 engine = GenesisSetting(spec)
 episode = scene.sample_episode(spec, np.random.default_rng(0), int(frames))
 t0 = time.perf_counter()
-sim = engine.run(episode, settle_frames=int(cfg.generate.settle_frames))
+sim = engine.run(episode, settle_frames=settle_frames(cfg))
 wall = time.perf_counter() - t0
 np.save(out, sim.particles)
 print(json.dumps({"sim_s": wall, "particles": int(sim.particles.shape[1])}))
