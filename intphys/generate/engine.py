@@ -25,7 +25,7 @@ _GS_READY = False
 # Quadrants CPU threads unless QD_NUM_THREADS is set. One thread makes a run
 # bit-reproducible: with more, the SPH solver's parallel sums change order from run to
 # run, and a pour's splash turns that rounding into centimetres within 10-15 frames. Two
-# threads were at most 7 % faster on the 2-core machine (docs/simulation.md,
+# threads were 4-8 % faster on the 2-core machine (docs/simulation.md,
 # "Determinism"; python -m benchmarks.bench_sim_threads).
 DEFAULT_SIM_THREADS = 1
 
