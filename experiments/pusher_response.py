@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from intphys.dynamics.data import observed_history
 from intphys.dynamics.inference import load_dynamics, rollout
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
@@ -43,11 +44,7 @@ def step_response(model, points: np.ndarray, class_id: np.ndarray, shapes: list[
     """
     n_s = model.n_history
     true = points[k + 1] - points[k]
-    hist = np.zeros((points.shape[1], n_s, 3), np.float32)
-    for j in range(n_s):
-        t = k - (n_s - 1 - j)
-        if t >= 1:
-            hist[:, j] = points[t] - points[t - 1]
+    hist = observed_history(points, k, n_s)
     n_past = min(k, n_s)
     window = [torch.from_numpy(s[k - n_past:k + 2]) for s in shapes]
     moved = {}

@@ -5,8 +5,6 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from intphys.evaluate.motion import floor_name
-
 PER_MATERIAL = ("chamfer", "emd", "chamfer_matched", "late_chamfer", "motion_ratio", "centroid_error")
 QUANTITY_VALUES = ("pred_last", "sim_last", "last_abs_error")
 
@@ -92,7 +90,7 @@ def _floor(metrics: dict) -> list[str]:
         return ["## Perception floor", "", "No floor was computed.", ""]
     title = ("Subset floor (the baseline's particle subset of each frame, density-matched Chamfer: "
              "the score of a model that moved every particle exactly as the simulator)"
-             if floor_name(metrics.get("floor_source")) == "subset floor"
+             if metrics.get("floor_source") == "particle subset"
              else "Perception floor (inferred cloud of each frame, density-matched Chamfer)")
     lines = [f"## {title}", "",
              "| split | material | rollout frames | late third | skipped frames |", "|---|---|---|---|---|"]
