@@ -94,7 +94,11 @@ class GenesisSetting:
                                                         lower_bound=tuple(lo - pad), upper_bound=tuple(hi + pad))
         self.scene = gs.Scene(**opts)
         if p.material == "granular":
-            self.scene.add_entity(gs.morphs.Plane())
+            # The table. Its coupling friction with the grains is Genesis's 0.1 unless the scene
+            # sets it: at 0.1 the pile slid apart on its base into a sheet one or two grains
+            # thick (docs/simulation.md, "The table's friction").
+            self.scene.add_entity(gs.morphs.Plane(),
+                                  material=gs.materials.Rigid(coup_friction=float(spec.solver["floor_friction"])))
         self._tmp = tempfile.TemporaryDirectory(prefix="intphys_mjcf_")
         self.shapes = {}
         for s in spec.shapes:

@@ -20,6 +20,10 @@ class GranularPush(Scene):
     def validate(self) -> None:
         for setting in self.config.settings:
             self._require_count(setting, "grains")
+        friction = self.config.granular.get("floor_friction")
+        if friction is None or not float(friction) >= 0:
+            raise ValueError(f"scenario.granular.floor_friction={friction!r}: the table's friction coefficient "
+                             "with the grains must be a number >= 0 (e.g. 0.5)")
 
     def build_setting(self, scale: DictConfig, setting: str, substep_multiplier: float = 1.0) -> SettingSpec:
         sc, s = self.config, self.config.settings[setting]
@@ -35,7 +39,8 @@ class GranularPush(Scene):
         shapes = [ShapeSpec("pusher", self.class_id("pusher"), np.array([[[0, 0, 0], half]]),
                             np.array([0.0, 0.0, half[2] - PUSHER_SINK_M]), ("x", "y", "z", "yaw"))]
         sub = recommended_substeps("granular", size, float(sc.frame_dt), grid_density=grid_density)
-        solver = {"engine": "genesis", "solver": "MPM.Sand", "particle_size_m": size, "grid_density": grid_density}
+        solver = {"engine": "genesis", "solver": "MPM.Sand", "particle_size_m": size, "grid_density": grid_density,
+                  "floor_friction": float(sc.granular.floor_friction)}
         return self.setting_spec(setting, particles, shapes, None, scaled_substeps(sub, substep_multiplier), solver)
 
     def sample_episode(self, spec: SettingSpec, rng: np.random.Generator, T: int,
