@@ -11,8 +11,11 @@ setup:
 run: setup
 	$(PY) run.py $(ARGS)
 
+# One pytest-xdist worker per core; tests that share a Genesis-made dataset stay in one
+# worker (xdist_group marks). TEST_WORKERS=0 runs them in this process, one at a time.
+TEST_WORKERS ?= auto
 test: setup
-	$(PY) -m pytest -q $(ARGS)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup $(ARGS)
 
 bench: setup
 	$(PY) -m benchmarks.bench_generate $(ARGS)

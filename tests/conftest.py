@@ -31,6 +31,21 @@ def make_cfg(tmp_path):
     return _make
 
 
+# Fixtures that build data once and share it: every test that uses one runs in the same
+# pytest-xdist worker (``make test`` runs one worker per core, ``--dist loadgroup``), so
+# the data is still built once per session, not once per worker.
+SHARED_DATA_FIXTURES = {"genesis_cache": "genesis_cache", "datasets": "genesis_cache", "sweep_cache": "sweep_cache"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        groups = {SHARED_DATA_FIXTURES[f] for f in getattr(item, "fixturenames", ()) if f in SHARED_DATA_FIXTURES}
+        if len(groups) > 1:
+            raise pytest.UsageError(f"{item.nodeid} uses fixtures of two xdist groups {sorted(groups)}")
+        for group in groups:
+            item.add_marker(pytest.mark.xdist_group(group))
+
+
 @pytest.fixture(scope="session")
 def genesis_cache(tmp_path_factory) -> Path:
     """One cache folder for every test that needs Genesis-made data, so each tiny

@@ -34,16 +34,17 @@ def test_every_experiment_file_has_a_two_job_cut():
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory) -> Path:
+def sweep_cache(tmp_path_factory) -> Path:
+    """One data cache for the sweeps of this module (their jobs reuse each other's data)."""
     return tmp_path_factory.mktemp("sweep_cache")
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("experiment", sorted(TWO_JOBS))
-def test_a_two_job_multirun_of_each_experiment_runs_and_collects(experiment, cache, tmp_path):
+def test_a_two_job_multirun_of_each_experiment_runs_and_collects(experiment, sweep_cache, tmp_path):
     sweep = tmp_path / "sweep"
     args = [sys.executable, str(ROOT / "run.py"), "-m", f"experiment={experiment}", *FAST, *TWO_JOBS[experiment],
-            f"paths.cache_dir={cache}", f"hydra.sweep.dir={sweep}"]
+            f"paths.cache_dir={sweep_cache}", f"hydra.sweep.dir={sweep}"]
     r = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=900)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert "Launching 2 jobs locally" in r.stdout + r.stderr

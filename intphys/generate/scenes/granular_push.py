@@ -9,7 +9,7 @@ from omegaconf import DictConfig
 from intphys.generate import actions as act
 from intphys.generate.scenes.base import (EpisodeSpec, ParticleSpec, Scene, SettingSpec, ShapeSpec, particle_size,
                                           recommended_substeps, scaled_count, scaled_substeps)
-from intphys.shared.config import paper_to_m
+from intphys.shared.config import ConfigError, paper_to_m
 
 PUSHER_SINK_M = 0.003   # the pusher is sunk into the table so no floor layer slides under it
 
@@ -21,9 +21,9 @@ class GranularPush(Scene):
         for setting in self.config.settings:
             self._require_count(setting, "grains")
         friction = self.config.granular.get("floor_friction")
-        if friction is None or not float(friction) >= 0:
-            raise ValueError(f"scenario.granular.floor_friction={friction!r}: the table's friction coefficient "
-                             "with the grains must be a number >= 0 (e.g. 0.5)")
+        if not (isinstance(friction, (int, float)) and not isinstance(friction, bool) and friction >= 0):
+            raise ConfigError(f"invalid config: scenario.granular.floor_friction={friction!r}; "
+                              "allowed: a number >= 0 (the table's friction with the grains, e.g. 0.5)")
 
     def build_setting(self, scale: DictConfig, setting: str, substep_multiplier: float = 1.0) -> SettingSpec:
         sc, s = self.config, self.config.settings[setting]
