@@ -56,14 +56,16 @@ def test_a_scene_checks_its_own_settings():
         make_scene(cfg.scenario).validate()
     cfg = compose_config(["scenario=granular_push"])
     make_scene(cfg.scenario).validate()
-    cfg.scenario.granular.floor_friction = -0.2
+    cfg = compose_config(["scenario=granular_push", "+scenario.granular.floor_friction=-0.2"])
     with pytest.raises(ConfigError, match=r"scenario.granular.floor_friction=-0.2; allowed: a number >= 0"):
         make_scene(cfg.scenario).validate()
 
 
 def test_the_granular_table_friction_reaches_the_engine():
     """The friction is part of the setting's solver settings: the engine builds the table
-    with it, and every episode's attributes record it (sim.floor_friction)."""
-    cfg = compose_config(["scenario=granular_push", "scenario.granular.floor_friction=0.7"])
-    scene = make_scene(cfg.scenario)
-    assert scene.build_setting(cfg.scale, "env1").solver["floor_friction"] == 0.7
+    with it, and every episode's attributes record it (sim.floor_friction). Unset, it is
+    Genesis's own default, so the default dataset stays as it was."""
+    cfg = compose_config(["scenario=granular_push"])
+    assert make_scene(cfg.scenario).build_setting(cfg.scale, "env1").solver["floor_friction"] == 0.1
+    cfg = compose_config(["scenario=granular_push", "+scenario.granular.floor_friction=0.5"])
+    assert make_scene(cfg.scenario).build_setting(cfg.scale, "env1").solver["floor_friction"] == 0.5

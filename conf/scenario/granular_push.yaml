@@ -18,12 +18,12 @@ quantities: [push_displacement]   # what the evaluation measures, predicted vs s
 granular:
   particle_size_m: 0.006
   grid_density: 106.7           # MPM grid cells per metre
-  # Coulomb friction of the table with the grains (Genesis's coupling friction; its default
-  # is 0.1). At 0.1 a settled 7 cm pile slid apart on its base into a sheet 0.8 cm high and
-  # 27 cm wide within a second, and each column of grains clumped into one point; at 0.5
-  # (dry sand on wood) it slumps to a mound 5 cm high (python -m experiments.pile_settling;
-  # docs/simulation.md, "The table's friction").
-  floor_friction: 0.5
+  # The table's Coulomb friction with the grains (Genesis's coupling friction) is
+  # Genesis's 0.1 unless floor_friction is set here. At 0.1 a settled pile slides apart on
+  # its base into a sheet and its grains clump column by column; 0.5 (dry sand on wood)
+  # keeps a mound (python -m experiments.pile_settling, docs/simulation.md, "The table's
+  # friction"). It stays unset until the learned model's cloud size is tuned for mounds:
+  # with 0.5 the inferred clouds held 1355-6317 points a frame at fps_ratio 0.10.
 pusher:
   width: 3.0                    # paper units (21 cm)
   height: 1.0

@@ -94,9 +94,9 @@ class GenesisSetting:
                                                         lower_bound=tuple(lo - pad), upper_bound=tuple(hi + pad))
         self.scene = gs.Scene(**opts)
         if p.material == "granular":
-            # The table. Its coupling friction with the grains is Genesis's 0.1 unless the scene
-            # sets it: at 0.1 the pile slid apart on its base into a sheet one or two grains
-            # thick (docs/simulation.md, "The table's friction").
+            # The table, with the scene's coupling friction with the grains (Genesis's 0.1
+            # unless scenario.granular.floor_friction says otherwise: at 0.1 the pile slides
+            # apart on its base into a sheet; docs/simulation.md, "The table's friction").
             self.scene.add_entity(gs.morphs.Plane(),
                                   material=gs.materials.Rigid(coup_friction=float(spec.solver["floor_friction"])))
         self._tmp = tempfile.TemporaryDirectory(prefix="intphys_mjcf_")

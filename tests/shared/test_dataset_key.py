@@ -9,7 +9,7 @@ from intphys.shared.dataset import MODEL_ONLY_SCENARIO_KEYS, generation_key
 
 # The small-scale datasets of 2026-12-16. A change here regenerates every user's data
 # (20-60 min per scene on 2 cores): make it on purpose, and say so in docs/data.md.
-SMALL_KEYS = {"fluid_pour": "786627c55419", "fluid_cube_shake": "8ff50579ef1a", "granular_push": "98c3a48e8591"}
+SMALL_KEYS = {"fluid_pour": "786627c55419", "fluid_cube_shake": "8ff50579ef1a", "granular_push": "082d21a38818"}
 
 
 @pytest.mark.parametrize("scenario", sorted(SMALL_KEYS))

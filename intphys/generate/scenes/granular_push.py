@@ -12,6 +12,9 @@ from intphys.generate.scenes.base import (EpisodeSpec, ParticleSpec, Scene, Sett
 from intphys.shared.config import ConfigError, paper_to_m
 
 PUSHER_SINK_M = 0.003   # the pusher is sunk into the table so no floor layer slides under it
+# The table's coupling friction when scenario.granular.floor_friction is unset: Genesis's
+# own default (gs.materials.Rigid.coup_friction), so the default data stays as it was.
+GENESIS_FLOOR_FRICTION = 0.1
 
 
 class GranularPush(Scene):
@@ -20,7 +23,7 @@ class GranularPush(Scene):
     def validate(self) -> None:
         for setting in self.config.settings:
             self._require_count(setting, "grains")
-        friction = self.config.granular.get("floor_friction")
+        friction = self.config.granular.get("floor_friction", GENESIS_FLOOR_FRICTION)
         if not (isinstance(friction, (int, float)) and not isinstance(friction, bool) and friction >= 0):
             raise ConfigError(f"invalid config: scenario.granular.floor_friction={friction!r}; "
                               "allowed: a number >= 0 (the table's friction with the grains, e.g. 0.5)")
@@ -40,7 +43,7 @@ class GranularPush(Scene):
                             np.array([0.0, 0.0, half[2] - PUSHER_SINK_M]), ("x", "y", "z", "yaw"))]
         sub = recommended_substeps("granular", size, float(sc.frame_dt), grid_density=grid_density)
         solver = {"engine": "genesis", "solver": "MPM.Sand", "particle_size_m": size, "grid_density": grid_density,
-                  "floor_friction": float(sc.granular.floor_friction)}
+                  "floor_friction": float(sc.granular.get("floor_friction", GENESIS_FLOOR_FRICTION))}
         return self.setting_spec(setting, particles, shapes, None, scaled_substeps(sub, substep_multiplier), solver)
 
     def sample_episode(self, spec: SettingSpec, rng: np.random.Generator, T: int,
