@@ -23,10 +23,14 @@ class GranularPush(Scene):
     def validate(self) -> None:
         for setting in self.config.settings:
             self._require_count(setting, "grains")
-        friction = self.config.granular.get("floor_friction", GENESIS_FLOOR_FRICTION)
+        friction = self._floor_friction()
         if not (isinstance(friction, (int, float)) and not isinstance(friction, bool) and friction >= 0):
             raise ConfigError(f"invalid config: scenario.granular.floor_friction={friction!r}; "
                               "allowed: a number >= 0 (the table's friction with the grains, e.g. 0.5)")
+
+    def _floor_friction(self):
+        """The table's friction with the grains: scenario.granular.floor_friction, if set."""
+        return self.config.granular.get("floor_friction", GENESIS_FLOOR_FRICTION)
 
     def build_setting(self, scale: DictConfig, setting: str, substep_multiplier: float = 1.0) -> SettingSpec:
         sc, s = self.config, self.config.settings[setting]
@@ -43,7 +47,7 @@ class GranularPush(Scene):
                             np.array([0.0, 0.0, half[2] - PUSHER_SINK_M]), ("x", "y", "z", "yaw"))]
         sub = recommended_substeps("granular", size, float(sc.frame_dt), grid_density=grid_density)
         solver = {"engine": "genesis", "solver": "MPM.Sand", "particle_size_m": size, "grid_density": grid_density,
-                  "floor_friction": float(sc.granular.get("floor_friction", GENESIS_FLOOR_FRICTION))}
+                  "floor_friction": float(self._floor_friction())}
         return self.setting_spec(setting, particles, shapes, None, scaled_substeps(sub, substep_multiplier), solver)
 
     def sample_episode(self, spec: SettingSpec, rng: np.random.Generator, T: int,
