@@ -47,6 +47,7 @@ from functools import partial
 import torch
 
 from intphys.dynamics.graph import build_graph
+from intphys.dynamics.kernels import NATIVE_BF16
 from intphys.dynamics.physics import ParticleSimulator
 from intphys.shared.runtime import keep_freed_memory
 
@@ -313,6 +314,8 @@ def main(argv=None) -> None:
     where = torch.cuda.get_device_name(DEVICE) if DEVICE.type == "cuda" else "CPU"
     print(f"torch {torch.__version__}, {where}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, "
           f"load average {load:.2f}, median of {args.repeats}")
+    if DEVICE.type == "cpu" and not NATIVE_BF16:
+        print("(this CPU has no native bfloat16 products: the bf16 columns are PyTorch's emulation)")
     cols = COLUMNS + (["pyg"] if pyg_available() else []) + (["compiled"] if args.compile else [])
     if not pyg_available():
         print("(no pyg column: torch_geometric is not installed; pip install -e .[pyg])")

@@ -61,6 +61,9 @@ eval:
   videos: true             # one rollout GIF per split (predicted beside the simulator, 3-D view)
   save_rollouts: true      # every method's predicted clouds in eval/rollouts/<split>/<episode>.h5
   tie_tolerance: 0.01      # learned within 1 % of copy-last's Chamfer: a tie, not a win
-  bf16_rollouts: true      # also roll out with bfloat16 matrix products ("learned_bf16"): error vs time
+  # Also roll out with bfloat16 matrix products ("learned_bf16": error against run time).
+  # auto: where the CPU multiplies bfloat16 natively (AVX-512 BF16 / AMX); an AVX2-only CPU
+  # would emulate them, several times slower than float32. true | false force it.
+  bf16_rollouts: auto
   stiff_cases: [long_horizon, fast_actions, dense_cloud, sparse_cloud]
   fast_actions_settings: [env4]  # one trajectory each, generated with 2x the action speed

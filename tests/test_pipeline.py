@@ -19,7 +19,8 @@ def run_cli(args, cwd, timeout=1200):
 @pytest.mark.slow
 def test_stage_all_at_tiny_scale(tmp_path, genesis_cache):
     out = tmp_path / "run"
-    r = run_cli(["scale=tiny", f"paths.cache_dir={genesis_cache / 'cache'}", f"hydra.run.dir={out}"], tmp_path)
+    r = run_cli(["scale=tiny", f"paths.cache_dir={genesis_cache / 'cache'}", f"hydra.run.dir={out}",
+                 "eval.bf16_rollouts=true"], tmp_path)     # the bfloat16 row on every CPU
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert "rollout Chamfer" in r.stdout and "report:" in r.stdout
     metrics = json.loads((out / "eval" / "metrics.json").read_text())

@@ -16,7 +16,10 @@ runs when autograd is off (rollouts, evaluation). Four changes leave the functio
 
 ``net.matmul_dtype = torch.bfloat16`` runs the products in bfloat16 (AMX / AVX-512 BF16 on
 recent CPUs); gathers, sums, residuals and the output stay float32. Not the same
-function: close (tested), and the evaluation reports both (``learned_bf16``).
+function: close (tested), and the evaluation reports both (``learned_bf16``). On a CPU
+without native bfloat16 (``NATIVE_BF16`` false: AVX2-only, e.g. many AMD EPYC) oneDNN
+has no bfloat16 inner product at all, and the products fall back to PyTorch's addmm,
+which emulates bfloat16 several times slower than float32.
 
 Glossary as in ``network``: V nodes, E edges, H hidden width.
 """
@@ -33,6 +36,18 @@ try:   # oneDNN's fused linear (+ bias + ReLU) for CPU inference; absent from so
 except (AttributeError, RuntimeError):
     _FUSED_LINEAR = None
 
+
+def _cpu_has_native_bf16() -> bool:
+    """Whether oneDNN runs bfloat16 inner products on this CPU (AVX-512 / AMX). Without
+    them its fused linear fails with "could not create a primitive descriptor"."""
+    check = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
+    try:
+        return _FUSED_LINEAR is not None and check is not None and bool(check())
+    except RuntimeError:
+        return False
+
+
+NATIVE_BF16 = _cpu_has_native_bf16()
 
 def bucket_rows(n: int) -> int:
     """``n`` rounded up to one of eight sizes per doubling (at most 12.5 % more; 64 at least)."""
@@ -61,9 +76,11 @@ ONEDNN_MIN_ROWS = 1024
 
 def use_onednn(rows: int, dtype: torch.dtype, device: torch.device) -> bool:
     """Whether ``dense`` sends a (rows, K) product of ``dtype`` to oneDNN's fused linear
-    (CPU, no autograd; bfloat16 always, float32 from ``ONEDNN_MIN_ROWS`` rows)."""
-    return (_FUSED_LINEAR is not None and device.type == "cpu" and not torch.is_grad_enabled()
-            and (dtype != torch.float32 or rows >= ONEDNN_MIN_ROWS))
+    (CPU, no autograd; bfloat16 where the CPU has it natively, float32 from
+    ``ONEDNN_MIN_ROWS`` rows)."""
+    if _FUSED_LINEAR is None or device.type != "cpu" or torch.is_grad_enabled():
+        return False
+    return NATIVE_BF16 if dtype == torch.bfloat16 else rows >= ONEDNN_MIN_ROWS
 
 
 def dense(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, relu: bool) -> torch.Tensor:

@@ -10,6 +10,7 @@ from functools import partial
 from omegaconf import DictConfig
 
 from intphys.dynamics import copy_last, inference
+from intphys.dynamics.kernels import NATIVE_BF16
 
 
 def learned_rollout(model, init_points, init_class, shape_points, horizon, bf16: bool = False):
@@ -24,7 +25,15 @@ def copy_last_rollout(model, init_points, init_class, shape_points, horizon):
 METHODS = {"learned": learned_rollout, "learned_bf16": partial(learned_rollout, bf16=True), "copy_last": copy_last_rollout}
 
 
-def active_methods(ev: DictConfig) -> dict:
+def bf16_rollouts_on(ev: DictConfig, native: bool = NATIVE_BF16) -> bool:
+    """``eval.bf16_rollouts``: true | false | auto (on where the CPU multiplies bfloat16
+    natively; elsewhere the products are emulated, slower than float32, and the row would
+    only say so)."""
+    return native if ev.bf16_rollouts == "auto" else bool(ev.bf16_rollouts)
+
+
+def active_methods(ev: DictConfig, native_bf16: bool = NATIVE_BF16) -> dict:
     """The rollout methods this evaluation runs: learned (float32), copy-last, and the
-    learned model with bfloat16 matrix products unless ``eval.bf16_rollouts`` is off."""
-    return {m: fn for m, fn in METHODS.items() if m != "learned_bf16" or ev.bf16_rollouts}
+    learned model with bfloat16 matrix products where ``bf16_rollouts_on``."""
+    bf16 = bf16_rollouts_on(ev, native_bf16)
+    return {m: fn for m, fn in METHODS.items() if m != "learned_bf16" or bf16}

@@ -127,6 +127,7 @@ def _perception(metrics: dict) -> list[str]:
 
 
 def _timings(t: dict) -> list[str]:
+    bf16_label = "bfloat16 products" + ("" if t.get("bf16_native", True) else " (emulated: no native bfloat16 on this CPU)")
     return ["## Error against run time", "",
             "| part | time |", "|---|---|",
             f"| perception training | {_f(t['perception_train_s'], '.1f')} s |",
@@ -134,7 +135,7 @@ def _timings(t: dict) -> list[str]:
             f"| dynamics training | {_f(t['dynamics_train_s'], '.1f')} s |",
             f"| dynamics rollout | {_f(t['dynamics_per_step_s'], '.5f')} s / step, "
             f"{_f(t['dynamics_per_rollout_s'], '.3f')} s / rollout |",
-            *([f"| dynamics rollout, bfloat16 products | {_f(t['dynamics_per_step_bf16_s'], '.5f')} s / step |"]
+            *([f"| dynamics rollout, {bf16_label} | {_f(t['dynamics_per_step_bf16_s'], '.5f')} s / step |"]
               if t.get("dynamics_per_step_bf16_s") else []),
             f"| physics engine ({t.get('engine', 'genesis')}, same episodes) | "
             f"{_f(t['engine_per_frame_s'], '.4f')} s / frame |",

@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 from intphys.dynamics import data as dynamics_data
 from intphys.dynamics import inference
+from intphys.dynamics.kernels import NATIVE_BF16
 from intphys.dynamics.stage import dynamics_key, frame_stride, points_dir
 from intphys.evaluate.figures import VideoInput, log_tensorboard, make_figures, video_input
 from intphys.evaluate.methods import active_methods
@@ -197,6 +198,7 @@ def stage_timings(cfg: DictConfig, dyn: dict, results: dict, engine_times: list[
         "dynamics_train_s": dyn.get("train_time_s"),
         "dynamics_per_step_s": learned_step,
         "dynamics_per_step_bf16_s": _first(results.get("learned_bf16", {}), "time_per_step_s"),
+        "bf16_native": NATIVE_BF16,
         "dynamics_per_rollout_s": _first(results["learned"], "time_per_rollout_s"),
         "engine_per_frame_s": engine_step,
         "engine": engine,
@@ -220,7 +222,14 @@ def run(cfg: DictConfig) -> dict:
     dyn = dynamics_summary(cfg, index)
     ev = cfg.eval
     model = inference.load_dynamics(dyn["checkpoint"])
-    st = EvalSetup(cfg, index, model, active_methods(ev),
+    methods = active_methods(ev)
+    if "learned_bf16" not in methods and ev.bf16_rollouts == "auto":
+        log.info("learned_bf16 left out: this CPU has no native bfloat16 products "
+                 "(eval.bf16_rollouts=true runs them emulated, slower than float32)")
+    elif "learned_bf16" in methods and not NATIVE_BF16:
+        log.warning("learned_bf16: this CPU has no native bfloat16 products; they are emulated "
+                    "(slower than float32), so its time per step says little about bfloat16")
+    st = EvalSetup(cfg, index, model, methods,
                    free_classes(index.classes, index.materials), resolve(list(cfg.scenario.get("quantities") or [])),
                    points_dir(cfg) if cfg.dynamics.data.source == "inferred" else None,
                    np.array(index.meta["bounds_m"]), Path(cfg.paths.output_dir) / "eval", model_stride(cfg, model))

@@ -118,7 +118,8 @@ def validate_eval(ev: DictConfig) -> None:
     _optional_positive_int(ev, "max_episodes")
     _positive_int(ev, "emd_points")
     _bool(ev, "videos")
-    _bool(ev, "bf16_rollouts")
+    bf16 = _get(ev, "bf16_rollouts")
+    _require(isinstance(bf16, bool) or bf16 == "auto", "eval.bf16_rollouts", bf16, "true | false | auto")
     _bool(ev, "save_rollouts")
     tol = _get(ev, "tie_tolerance")
     _require(isinstance(tol, (int, float)) and not isinstance(tol, bool) and 0 <= tol < 1,

@@ -9,6 +9,7 @@ import math
 import pytest
 import torch
 
+from intphys.dynamics import kernels
 from intphys.dynamics.kernels import EdgeSegments, bucket_rows, pad_rows
 from intphys.dynamics.network import EncodePropagateDecode
 
@@ -88,7 +89,10 @@ def test_inference_weight_cache_follows_parameter_updates():
         torch.testing.assert_close(net(x_v, x_e, r, s), other(x_v, x_e, r, s))
 
 
-def test_bfloat16_products_stay_close_and_return_float32():
+@pytest.mark.parametrize("emulated", [False, True], ids=["this_cpu", "emulated"])
+def test_bfloat16_products_stay_close_and_return_float32(monkeypatch, emulated):
+    if emulated:   # as on an AVX2-only CPU: oneDNN has no bfloat16 inner product there
+        monkeypatch.setattr(kernels, "NATIVE_BF16", False)
     torch.manual_seed(4)
     net = EncodePropagateDecode(7, 5, 3, hidden=32, steps=2)
     x_v, x_e, r, s = random_graph()
@@ -99,6 +103,16 @@ def test_bfloat16_products_stay_close_and_return_float32():
     assert out.dtype == torch.float32
     err = (out - ref).abs().max() / ref.abs().max()
     assert 0 < err < 0.05   # bfloat16 keeps 8 significant bits: close, not equal
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_bfloat16_goes_to_onednn_only_where_the_cpu_multiplies_it(monkeypatch, native):
+    monkeypatch.setattr(kernels, "NATIVE_BF16", native)
+    cpu = torch.device("cpu")
+    with torch.no_grad():
+        assert kernels.use_onednn(8, torch.bfloat16, cpu) == (native and kernels._FUSED_LINEAR is not None)
+        assert not kernels.use_onednn(8, torch.float32, cpu)    # small float32 products: addmm
+    assert not kernels.use_onednn(8, torch.bfloat16, cpu)       # autograd on: never oneDNN
 
 
 def test_permuting_nodes_and_edges_permutes_the_output():

@@ -12,6 +12,7 @@ from omegaconf import OmegaConf, open_dict
 from intphys.cli import pipeline_summary
 from intphys.dynamics import copy_last
 from intphys.evaluate.figures import make_figures, video_input
+from intphys.evaluate.methods import active_methods, bf16_rollouts_on
 from intphys.evaluate.motion import above_floor, perception_floor, summarise_floor
 from intphys.evaluate.quantities import resolve
 from intphys.evaluate.report import write_csv, write_report
@@ -45,6 +46,15 @@ def test_fps_indices_edge_cases():
     assert len(fps_indices(p, 10)) == 10 and len(set(fps_indices(p, 10).tolist())) == 10
     assert len(fps_indices(p, 80)) == 50 and len(fps_indices(p[:3], 2)) == 2
     assert len(fps_indices(p, 1)) == 1 and len(fps_indices(p, 0)) == 0
+
+
+@pytest.mark.parametrize("setting, native, on", [("auto", True, True), ("auto", False, False),
+                                                 (True, False, True), (False, True, False)])
+def test_bf16_rollouts_auto_follows_the_cpu(setting, native, on):
+    ev = OmegaConf.create({"bf16_rollouts": setting})
+    assert bf16_rollouts_on(ev, native) is on
+    assert ("learned_bf16" in active_methods(ev, native)) is on
+    assert {"learned", "copy_last"} <= set(active_methods(ev, native))
 
 
 def test_copy_last_rollout_scores_the_true_motion():

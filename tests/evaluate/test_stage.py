@@ -54,6 +54,7 @@ def test_run_evaluate_writes_motion_quantities_floor_and_rollouts(pour, monkeypa
     with open_dict(cfg):
         cfg.eval.stiff_cases = []
         cfg.eval.max_episodes = 1
+        cfg.eval.bf16_rollouts = True      # on every CPU (emulated where it has no bfloat16)
     index = DatasetIndex.from_config(cfg)
     fake_clouds(cfg, index)
     monkeypatch.setattr(stage, "dynamics_summary", lambda cfg, index: {"checkpoint": "stand-in"})
