@@ -163,7 +163,7 @@ def test_fps_ratio_factor_per_scene():
 
     shake, push = compose_cfg(["scenario=fluid_cube_shake", "scale=small"]), compose_cfg(["scenario=granular_push", "scale=small"])
     assert fps_ratio(shake.scenario, shake.scale) == pytest.approx(0.4)      # 10 % x 4
-    assert fps_ratio(push.scenario, push.scale) == pytest.approx(0.8)        # 10 % x 8
+    assert fps_ratio(push.scenario, push.scale) == pytest.approx(0.4)        # 10 % x 4
     with open_dict(shake):
         del shake.scale.fps_ratio_factor["fluid_cube_shake"]
     assert fps_ratio(shake.scenario, shake.scale) == pytest.approx(0.8)      # the 'default' entry

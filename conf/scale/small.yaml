@@ -13,12 +13,15 @@ scale:
   shape_points: 384
   grid_resolution_factor: 0.6
   # x scenario.fps_ratio (FluidPour 5 % -> 40 %, FluidCubeShake 10 % -> 40 %, GranularPush
-  # 10 % -> 80 %): the 0.6x grid has about a fifth of the paper's cells, and at 5 % FluidPour
+  # 10 % -> 40 %): the 0.6x grid has about a fifth of the paper's cells, and at 5 % FluidPour
   # kept 13-35 points with 6.9 neighbours, too few to carry a pour; at 40 %: a few hundred
   # (docs/dynamics.md). FluidCubeShake at 80 % had ~240 points a sample, a training step 4x
   # FluidPour's: 216 steps in 240 s and a validation motion ratio of 0.43; at 40 %: 696 steps,
-  # 0.68-1.27 over the last 10 epochs (docs/evaluation.md).
-  fps_ratio_factor: {default: 8.0, fluid_cube_shake: 4.0}   # per scene; 'default' for the others
+  # 0.68-1.27 over the last 10 epochs (docs/evaluation.md). GranularPush at 80 % (settled
+  # piles) held 34-1300 grain points a frame and a step took 4 s, 840 steps about an hour;
+  # at 40 %: 17-650 points, 0.67 s a step, validation motion ratio 1.2-1.4 and late Chamfer
+  # about half copy-last's from step 400 (docs/dynamics.md, "GranularPush's cloud size").
+  fps_ratio_factor: {default: 8.0, fluid_cube_shake: 4.0, granular_push: 4.0}   # per scene; 'default' for the others
   gt_max_particles: 300          # particles per episode of the ground-truth-particle baseline
 perception:
   field:
