@@ -18,7 +18,7 @@ scale:
   # (docs/dynamics.md). FluidCubeShake at 80 % had ~240 points a sample, a training step 4x
   # FluidPour's: 216 steps in 240 s and a validation motion ratio of 0.43; at 40 %: 696 steps,
   # 0.68-1.27 over the last 10 epochs (docs/evaluation.md). GranularPush at 80 % (settled
-  # piles) held 34-1300 grain points a frame and a step took 4 s, 840 steps about an hour;
+  # piles) held 34-1300 grain points a frame and a step took 3.5 s, 840 steps about 50 minutes;
   # at 40 %: 17-650 points, 0.67 s a step, validation motion ratio 1.2-1.4 and late Chamfer
   # about half copy-last's from step 400 (docs/dynamics.md, "GranularPush's cloud size").
   fps_ratio_factor: {default: 8.0, fluid_cube_shake: 4.0, granular_push: 4.0}   # per scene; 'default' for the others

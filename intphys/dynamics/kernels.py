@@ -49,6 +49,7 @@ def _cpu_has_native_bf16() -> bool:
 
 NATIVE_BF16 = _cpu_has_native_bf16()
 
+
 def bucket_rows(n: int) -> int:
     """``n`` rounded up to one of eight sizes per doubling (at most 12.5 % more; 64 at least)."""
     if n <= 64:
