@@ -21,11 +21,11 @@ from intphys.generate.episodes import assemble_episode, make_engine
 from intphys.generate.raycast import MultiViewRenderer, render_opacity
 from intphys.generate.scenes import make_scene
 from intphys.shared.cameras import camera_rig
-from intphys.shared.compose import compose_config
+from intphys.shared.compose import compose_config, scenario_names
 from intphys.shared.config import n_views, settle_frames
 from intphys.shared.episode import write_episode
 
-SCENES = ("fluid_pour", "fluid_cube_shake", "granular_push")
+SCENES = scenario_names()   # every conf/scenario/*.yaml
 
 
 def bench(scenario: str, scale: str, setting: str, episodes: int, engine: str = "genesis") -> dict:

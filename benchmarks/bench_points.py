@@ -37,11 +37,11 @@ from intphys.perception.views import encode_views
 from intphys.points.extract import Grid, Projection
 from intphys.points.stage import make_extractor
 from intphys.shared.cameras import camera_centres
-from intphys.shared.compose import compose_config
+from intphys.shared.compose import compose_config, scenario_names
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
 
-SCENES = ("fluid_pour", "fluid_cube_shake", "granular_push")
+SCENES = scenario_names()   # every conf/scenario/*.yaml
 
 
 class TrueOccupancyField(nn.Module):

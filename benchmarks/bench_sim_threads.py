@@ -1,7 +1,7 @@
 """Genesis CPU threads (``QD_NUM_THREADS``): simulation speed and reproducibility.
 
     python -m benchmarks.bench_sim_threads [--scenes fluid_pour granular_push] [--threads 1 2]
-                                           [--repeats 2] [--frames 30] [--scale small]
+                                           [--repeats 2] [--frames 30] [--scale small] [--quick]
 
 Each run is a fresh process (Quadrants reads the thread count once, at start-up) that
 builds one setting, simulates the same seeded episode and saves its particles. The table
@@ -62,7 +62,12 @@ def main(argv=None) -> None:
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--scale", default="small")
     ap.add_argument("--setting", default="env1")
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run of the table: tiny scale, GranularPush, 3 frames, 1 and 2 threads, "
+                         "2 repeats (Genesis still runs; numbers not for quoting)")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.scale, args.scenes, args.frames, args.threads, args.repeats = "tiny", ["granular_push"], 3, [1, 2], 2
     if args.repeats < 2:
         ap.error("--repeats must be at least 2: the spread between repeats is half of the table")
     tmp = Path(tempfile.mkdtemp())

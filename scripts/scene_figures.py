@@ -13,11 +13,11 @@ from pathlib import Path
 import imageio.v3 as iio
 
 from intphys.generate.episodes import generate_dataset
-from intphys.generate.preview import views_image
-from intphys.shared.compose import compose_config
+from scripts.episode_views import views_image
+from intphys.shared.compose import compose_config, scenario_names
 from intphys.shared.dataset import DatasetIndex
 
-SCENES = ("fluid_pour", "fluid_cube_shake", "granular_push")
+SCENES = scenario_names()   # every conf/scenario/*.yaml
 
 
 def main(argv=None) -> None:

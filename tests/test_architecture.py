@@ -25,14 +25,34 @@ def layer_of(module: str) -> int:
     return LAYERS.index(parts[1]) if len(parts) > 1 and parts[1] in LAYERS else len(LAYERS)
 
 
+# A module imported by a computed name: its layer cannot be read, so only the top level may.
+DYNAMIC = "<dynamic import>"
+
+
+def _dynamic_import(node: ast.Call) -> str | None:
+    """The module an ``importlib.import_module(...)`` / ``__import__(...)`` call names:
+    the literal when it is one, ``DYNAMIC`` when computed, None for other calls."""
+    f = node.func
+    name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else None
+    if name not in ("import_module", "__import__") or not node.args:
+        return None
+    arg = node.args[0]
+    if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+        return arg.value if arg.value.startswith("intphys") else None
+    return DYNAMIC
+
+
 def imports_of(path: Path) -> list[tuple[str, int]]:
-    """Every ``intphys`` module that ``path`` imports, anywhere in the file, with its line."""
+    """Every ``intphys`` module that ``path`` imports, anywhere in the file, with its line
+    (``import``, ``from ... import`` and ``importlib.import_module`` calls)."""
     found = []
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("intphys"):
             found.append((node.module, node.lineno))   # the package decides the layer
         elif isinstance(node, ast.Import):
             found += [(a.name, node.lineno) for a in node.names if a.name.startswith("intphys")]
+        elif isinstance(node, ast.Call) and (target := _dynamic_import(node)):
+            found.append((target, node.lineno))
     return found
 
 
@@ -53,6 +73,15 @@ def test_the_checker_sees_hidden_backward_imports(tmp_path):
     bad.write_text("def f():\n    from intphys.evaluate.stage import run\n    return run\n")
     (target, line), = imports_of(bad)
     assert layer_of(target) > layer_of("intphys.points.extract") and line == 2
+
+
+def test_the_checker_sees_importlib_imports(tmp_path):
+    bad = tmp_path / "m.py"
+    bad.write_text("import importlib\n\ndef f(name):\n    importlib.import_module('intphys.evaluate.stage')\n"
+                   "    return importlib.import_module(f'intphys.{name}.stage')\n")
+    assert sorted(imports_of(bad)) == [(DYNAMIC, 5), ("intphys.evaluate.stage", 4)]
+    # a computed name counts as the top level: only the CLI may dispatch that way
+    assert layer_of(DYNAMIC) == len(LAYERS) > layer_of("intphys.shared.stages")
 
 
 @pytest.mark.parametrize("stage", PIPELINE)

@@ -21,6 +21,16 @@ def test_quick_run_prints_the_table(bench, header, capsys):
     assert len(table) >= 2, out        # the header and at least one measured row
 
 
+@pytest.mark.slow
+def test_sim_threads_quick_run_measures_genesis(capsys):
+    """Four real Genesis child processes (1 and 2 threads, 2 repeats) at tiny scale."""
+    from benchmarks import bench_sim_threads
+
+    bench_sim_threads.main(["--quick"])
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| granular_push")]
+    assert [r[2] for r in rows] == ["1", "2"] and rows[0][4] == "1.00x" and int(rows[0][1]) > 0
+
+
 def test_sim_threads_table_reports_speed_ratio_and_spread(monkeypatch, capsys):
     """The Genesis child processes are replaced by a stand-in (each costs a Genesis start-up):
     two threads twice as fast, and their repeats 1 mm apart; one thread bit-identical."""

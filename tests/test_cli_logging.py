@@ -2,7 +2,7 @@
 
 import logging
 
-from intphys.cli import tidy_library_logging
+from intphys.shared.runtime import tidy_library_logging
 
 
 def test_lightning_logs_once_through_the_root_handlers_without_tips():

@@ -52,6 +52,7 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.module.input_noise_m", -0.001, "dynamics.module.input_noise_m=-0.001"),
     ("dynamics.loss.d_min_factor", 0.0, "dynamics.loss.d_min_factor=0.0"),
     ("scale.fps_ratio_factor", 0.0, "scale.fps_ratio_factor=0.0"),
+    ("scenario.fps_ratio_factor", 4.0, "scenario.fps_ratio_factor=4.0"),
     ("dynamics.frame_stride", 0, "dynamics.frame_stride=0"),
     ("dynamics.graph.max_neighbours", 0, "dynamics.graph.max_neighbours=0"),
     ("dynamics.graph.delta_scale", -1.0, "dynamics.graph.delta_scale=-1.0"),
@@ -79,6 +80,28 @@ def test_unknown_scenario_names_the_available_options():
     ("perception.data._target_", "nowhere.DataModule", "perception.data._target_='nowhere.DataModule'"),
     ("scenario.scene._target_", "intphys.generate.scenes.Nope", "scenario.scene._target_='intphys.generate.scenes.Nope'"),
     ("scenario.settings.env1.water", 0, "scenario.settings.env1.water=0"),
+    # every group, down to the keys a stage reads late
+    ("eval.fast_actions_settings", ["nope"], "eval.fast_actions_settings=['nope']"),
+    ("generate.strict", "maybe", "generate.strict='maybe'"),
+    ("scale.gt_max_particles", -5, "scale.gt_max_particles=-5"),
+    ("dynamics.module.figure_steps", -1, "dynamics.module.figure_steps=-1"),
+    ("dynamics.module.observed_history", True, "dynamics.module.observed_history=true needs"),
+    ("dynamics.optimizer._target_", "torch.optim.Nope", "dynamics.optimizer._target_='torch.optim.Nope'"),
+    ("dynamics.scheduler", {"_target_": "nope.Nope", "_partial_": True}, "dynamics.scheduler._target_='nope.Nope'"),
+    ("perception.field.density_bias", "abc", "perception.field.density_bias='abc'"),
+    ("perception.scheduler.mode", "sideways", "perception.scheduler.mode='sideways'"),
+    ("perception.scheduler.factor", 2.0, "perception.scheduler.factor=2.0"),
+    ("perception.encoder.weights", "/nonexistent/resnet34.pth", "perception.encoder.weights='/nonexistent"),
+    ("trainer.precision", "banana", "trainer.precision='banana'"),
+    ("trainer.devices", 0, "trainer.devices=0"),
+    ("trainer.accelerator", "abacus", "trainer.accelerator='abacus'"),
+    ("trainer._target_", "lightning.Nope", "trainer._target_='lightning.Nope'"),
+    ("trainer.max_epochs", 2, "trainer.max_epochs=2 is set by each stage"),
+    ("trainer.max_steps", 5, "dynamics.max_steps (dynamics)"),
+    ("trainer.logger", False, "the logger group"),
+    ("logger._target_", "lightning.pytorch.loggers.NoLogger", "logger._target_='lightning.pytorch.loggers.NoLogger'"),
+    ("callbacks.extra", {"monitor": "val/loss"}, "callbacks.extra="),
+    ("callbacks.checkpoint._target_", "lightning.pytorch.callbacks.Nope", "callbacks.checkpoint._target_="),
 ])
 def test_bad_value_names_key_and_allowed(key, value, expect):
     cfg = compose_cfg()
@@ -90,6 +113,15 @@ def test_bad_value_names_key_and_allowed(key, value, expect):
     with pytest.raises(ConfigError) as e:
         validate_all(cfg)
     assert expect in str(e.value) and "allowed" in str(e.value)
+
+
+def test_a_callback_set_to_null_is_left_out(tmp_path):
+    from intphys.shared.training import make_callbacks
+
+    cfg = compose_cfg(["callbacks.lr_monitor=null"])
+    validate_all(cfg)
+    names = [type(c).__name__ for c in make_callbacks(cfg, tmp_path, "val/loss", with_logger=True)]
+    assert "LearningRateMonitor" not in names and "ModelCheckpoint" in names
 
 
 def test_cli_rejects_bad_stage_at_start_up(tmp_path):
@@ -162,14 +194,18 @@ def test_fps_ratio_factor_per_scene():
     from intphys.shared.config import fps_ratio
 
     shake, push = compose_cfg(["scenario=fluid_cube_shake", "scale=small"]), compose_cfg(["scenario=granular_push", "scale=small"])
-    assert fps_ratio(shake.scenario, shake.scale) == pytest.approx(0.4)      # 10 % x 4
+    pour = compose_cfg(["scenario=fluid_pour", "scale=small"])
+    assert fps_ratio(shake.scenario, shake.scale) == pytest.approx(0.4)      # 10 % x the scene's own 4
     assert fps_ratio(push.scenario, push.scale) == pytest.approx(0.4)        # 10 % x 4
+    assert fps_ratio(pour.scenario, pour.scale) == pytest.approx(0.4)        # 5 % x the scale's 8
+    paper = compose_cfg(["scenario=granular_push", "scale=paper"])
+    assert fps_ratio(paper.scenario, paper.scale) == pytest.approx(0.1)      # no entry for paper: the scale's 1
     with open_dict(shake):
-        del shake.scale.fps_ratio_factor["fluid_cube_shake"]
-    assert fps_ratio(shake.scenario, shake.scale) == pytest.approx(0.8)      # the 'default' entry
+        del shake.scenario.fps_ratio_factor["small"]
+    assert fps_ratio(shake.scenario, shake.scale) == pytest.approx(0.8)      # the scale's factor
     with open_dict(shake):
-        del shake.scale.fps_ratio_factor["default"]
-    with pytest.raises(ConfigError, match="scale.fps_ratio_factor.*an entry for scenario 'fluid_cube_shake' or 'default'"):
+        shake.scenario.fps_ratio_factor["small"] = 0.0
+    with pytest.raises(ConfigError, match="scenario.fps_ratio_factor.small=0.0"):
         validate(shake)
 
 

@@ -2,6 +2,10 @@
 # from inferred point clouds without correspondence. Structural sizes (one-hot length,
 # feature sizes) come from the scenario's materials; delta and d_min from the scenario
 # (paper units x unit_m); normalisation statistics from the training data.
+defaults:
+  - scheduler: plateau        # conf/dynamics/scheduler/: plateau (the paper's) | cosine (small scale)
+  - _self_
+
 name: dpi
 n_history: 3                  # n_s: velocities per node (shape points carry theirs)
 shape_velocities: true        # momentum passing: shape points carry their velocities (false: the no_momentum ablation)
@@ -58,11 +62,6 @@ optimizer:
   _target_: torch.optim.Adam
   _partial_: true
   lr: 1.0e-4
-scheduler:
-  _target_: torch.optim.lr_scheduler.ReduceLROnPlateau
-  _partial_: true
-  factor: 0.2                 # LR x 0.2 ...
-  patience: 3                 # ... after 3 epochs without validation improvement
 
 # Training epochs; null: the scene's own (scenario.dynamics_epochs, supplement 2.3).
 # A scale may set one number for every scene.

@@ -1,4 +1,13 @@
 # @package _global_
+defaults:
+  # Cosine decay over the step budget, 3e-4 -> 3e-5 (a plateau rule in epochs stopped the
+  # learning within a minute: epochs last seconds here). On FluidPour's validation episodes
+  # the constant rate ended its 840 steps swinging (late Chamfer 0.063-0.090 over the last
+  # 10 epochs); decayed, 0.070-0.080, and the test late Chamfer fell from 0.0794 to 0.0712
+  # (docs/dynamics.md, "The learning rate decays").
+  - override /dynamics/scheduler: cosine
+  - _self_
+
 # The default run on a laptop CPU: minutes. Particle counts x 1/8 (particle size x 2).
 scale:
   name: small
@@ -21,7 +30,7 @@ scale:
   # piles) held 34-1300 grain points a frame and a step took 3.5 s, 840 steps about 50 minutes;
   # at 40 %: 17-650 points, 0.67 s a step, validation motion ratio 1.2-1.4 and late Chamfer
   # about half copy-last's from step 400 (docs/dynamics.md, "GranularPush's cloud size").
-  fps_ratio_factor: {default: 8.0, fluid_cube_shake: 4.0, granular_push: 4.0}   # per scene; 'default' for the others
+  fps_ratio_factor: 8.0         # a scene may set its own (scenario.fps_ratio_factor.small: FluidCubeShake, GranularPush 4)
   gt_max_particles: 300          # particles per episode of the ground-truth-particle baseline
 perception:
   field:
@@ -76,7 +85,6 @@ dynamics:
     emd_weight: 1.0
   optimizer:
     lr: 3.0e-4                  # 1e-3 swung the motion ratio between -0.7 and 0.3 from epoch to epoch
-  scheduler: null               # epochs last seconds here: a plateau rule in epochs would stop the learning within a minute
   # A budget of optimizer steps, the same for every scene and method, so a run trains the
   # same model on any machine. It was 240 s of wall clock (Lightning Timer): on the
   # 2-core machine of 2026-12-15 FluidPour made 837 steps in them and poured (validation

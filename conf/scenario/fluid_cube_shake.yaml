@@ -45,6 +45,10 @@ grid:
   extent_unit: cm
   center_m: [0.195, 0.0, 0.315]
 fps_ratio: 0.10
+# The read-out share's factor at each scale (replaces scale.fps_ratio_factor there). At
+# small scale 80 % cost 4x FluidPour's training step (about 240 points a sample); at 40 %
+# the validation motion ratio was 0.68-1.27 over the last 10 epochs (docs/dynamics.md).
+fps_ratio_factor: {small: 4.0}
 delta: 0.15
 d_min: 0.08
 bounds_m: [[-0.25, -0.45, 0.0], [0.65, 0.45, 0.4]]

@@ -59,6 +59,10 @@ grid:
   extent_unit: paper
   center_m: [0.0, 0.0, 0.21]
 fps_ratio: 0.10
+# The read-out share's factor at each scale (replaces scale.fps_ratio_factor there). At
+# small scale 80 % gave 34-1300 grain points a frame on the settled piles and a training
+# step took 3.5 s (the exact EMD's assignment); 40 %: 17-650 points, 0.67 s (docs/dynamics.md).
+fps_ratio_factor: {small: 4.0}
 delta: 0.15
 d_min: 0.08
 bounds_m: [[-0.35, -0.35, 0.0], [0.35, 0.35, 0.25]]

@@ -37,55 +37,18 @@ from intphys.dynamics.inference import load_dynamics, rollout
 from intphys.dynamics.module import DynamicsModule
 from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.dynamics.probe import RolloutProbe
-from intphys.points import stage as points_stage
-from intphys.shared.config import ConfigError, d_min_m, delta_m, dynamics_epochs
-from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
-from intphys.shared.keys import config_key
+from intphys.shared.config import ConfigError, d_min_m, dynamics_epochs
+from intphys.shared.dataset import DatasetIndex, write_json_atomic
 from intphys.shared.materials import class_materials
-from intphys.shared.pointsets import chamfer_distance
-from intphys.shared.training import fast_dev_run_suffix, make_trainer, resume_checkpoint, save_fast_dev_run
+from intphys.shared.paths import dynamics_key, existing_points_dir, radius_m
+from intphys.shared.pointsets import chamfer_distance, median_nearest_distance
+from intphys.shared.training import make_trainer, resume_checkpoint, save_fast_dev_run
 
 log = logging.getLogger("intphys.dynamics")
 STAGE = "dynamics"
 # Velocity-scale floor as a fraction of delta per frame, for scenes where no shape moves.
 VEL_SCALE_FLOOR = 1e-3
 GRAVITY_M_S2 = 9.81
-
-
-def points_dir(cfg: DictConfig) -> Path:
-    """Folder of the inferred point clouds (the points stage's output); a clear error
-    naming the command that makes them when it is missing."""
-    path = Path(points_stage.points_dir(cfg))
-    if not path.is_dir():
-        raise MissingStageOutput(f"no inferred point clouds at {path}. Make them with: {make_command('points', cfg)}")
-    return path
-
-
-def radius_m(cfg: DictConfig) -> float:
-    """Neighbour threshold delta of this run: the scene's, times the ablation's factor,
-    times the scale's (coarser scales have coarser point clouds)."""
-    g = cfg.dynamics.graph
-    return delta_m(cfg.scenario) * float(g.delta_scale) * float(g.scale_delta_factor)
-
-
-# Keys added to ``dynamics`` after models were cached: at these values they enter no key,
-# so the models trained before them stay valid; any other value makes a new key.
-KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None, "shape_pose": "current"}
-# Keys that set how fast a model trains, not which model: in no key.
-KEYS_NOT_HASHED = ("num_threads",)
-
-
-def dynamics_key(cfg: DictConfig, source_key: str) -> str:
-    """Key of a trained model: its config, delta, d_min, the epochs it trains for (the
-    scene's when ``dynamics.epochs`` is null), its input clouds and the seed."""
-    d = OmegaConf.to_container(cfg.dynamics, resolve=True)
-    for name, neutral in KEYS_HASHED_ONLY_WHEN_SET.items():
-        if d.get(name, neutral) == neutral:
-            d.pop(name, None)
-    for name in KEYS_NOT_HASHED:
-        d.pop(name, None)
-    return config_key(d, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
-                      source_key, cfg.seed) + fast_dev_run_suffix(cfg)
 
 
 def build_datamodule(cfg: DictConfig, index: DatasetIndex, clouds_dir: Path | None) -> PointCloudDataModule:
@@ -146,16 +109,7 @@ def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> P
 def median_spacing(episodes: Sequence[EpisodeClouds], max_frames: int = 64) -> float | None:
     """Median distance from a free point to its nearest neighbour (metres) over up to
     ``max_frames`` frames spread through ``episodes``; None without a frame of >= 2 points."""
-    frames = [f[0] for ep in episodes for f in ep.frames if len(f[0]) >= 2]
-    if not frames:
-        return None
-    step = max(1, len(frames) // max_frames)
-    nearest = []
-    for pts in frames[::step]:
-        d = torch.cdist(torch.from_numpy(pts), torch.from_numpy(pts))
-        d.fill_diagonal_(float("inf"))
-        nearest.append(d.min(1).values)
-    return float(torch.cat(nearest).median())
+    return median_nearest_distance([f[0] for ep in episodes for f in ep.frames], max_frames)
 
 
 def spacing_threshold(cfg: DictConfig, dm: PointCloudDataModule) -> float:
@@ -252,7 +206,7 @@ def _run_dynamics(cfg: DictConfig) -> dict:
     if cfg.baseline.name == "copy_last":
         return {"baseline": "copy_last", "checkpoint": None, "key": None, "train_time_s": 0.0}
     source = cfg.dynamics.data.source
-    clouds_dir = points_dir(cfg) if source == "inferred" else None
+    clouds_dir = existing_points_dir(cfg) if source == "inferred" else None
     key = dynamics_key(cfg, clouds_dir.name if clouds_dir else "particles")
     out_dir = index.stage_dir(STAGE, key)
     summary_path = out_dir / "summary.json"

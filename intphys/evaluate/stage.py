@@ -34,7 +34,7 @@ from tqdm import tqdm
 from intphys.dynamics import data as dynamics_data
 from intphys.dynamics import inference
 from intphys.dynamics.kernels import NATIVE_BF16
-from intphys.dynamics.stage import dynamics_key, frame_stride, points_dir
+from intphys.dynamics.stage import frame_stride
 from intphys.evaluate.figures import VideoInput, log_tensorboard, make_figures, video_input
 from intphys.evaluate.methods import active_methods
 from intphys.evaluate.motion import above_floor, perception_floor, summarise_floor
@@ -51,10 +51,10 @@ from intphys.evaluate.summary import (
     summarise_method,
     summary_numbers,
 )
-from intphys.perception.stage import perception_dir
 from intphys.shared.config import ConfigError
 from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
 from intphys.shared.episode import Episode, read_episode
+from intphys.shared.paths import dynamics_key, existing_points_dir, perception_dir
 from intphys.shared.points_io import read_point_clouds
 
 log = logging.getLogger("intphys.evaluate")
@@ -63,7 +63,7 @@ log = logging.getLogger("intphys.evaluate")
 def dynamics_summary(cfg: DictConfig, index: DatasetIndex) -> dict:
     """The trained dynamics stage's summary (checkpoint path), or a clear error."""
     source = cfg.dynamics.data.source
-    key = dynamics_key(cfg, points_dir(cfg).name if source == "inferred" else "particles")
+    key = dynamics_key(cfg, existing_points_dir(cfg).name if source == "inferred" else "particles")
     path = index.stage_dir("dynamics", key) / "summary.json"
     if not path.exists():
         raise MissingStageOutput(f"no trained dynamics model at {path.parent}. "
@@ -231,7 +231,7 @@ def run(cfg: DictConfig) -> dict:
                     "(slower than float32), so its time per step says little about bfloat16")
     st = EvalSetup(cfg, index, model, methods,
                    free_classes(index.classes, index.materials), resolve(list(cfg.scenario.get("quantities") or [])),
-                   points_dir(cfg) if cfg.dynamics.data.source == "inferred" else None,
+                   existing_points_dir(cfg) if cfg.dynamics.data.source == "inferred" else None,
                    np.array(index.meta["bounds_m"]), Path(cfg.paths.output_dir) / "eval", model_stride(cfg, model))
     st.out_dir.mkdir(parents=True, exist_ok=True)
     results = {m: {} for m in st.methods}

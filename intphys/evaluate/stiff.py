@@ -9,7 +9,6 @@ import copy
 import logging
 
 import numpy as np
-import torch
 from omegaconf import open_dict
 
 from intphys.evaluate.methods import learned_rollout
@@ -18,7 +17,7 @@ from intphys.evaluate.summary import bounded, max_speed
 from intphys.generate.stage import generate_isolated
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
-from intphys.shared.pointsets import fps_indices
+from intphys.shared.pointsets import fps_indices, median_nearest_distance
 
 log = logging.getLogger("intphys.evaluate")
 
@@ -91,9 +90,5 @@ def fast_action_rollouts(cfg, roll, inputs, free, frame_stride: int = 1) -> list
 
 
 def _median_spacing(p: np.ndarray) -> float:
-    if len(p) < 2:
-        return 0.01
-    t = torch.from_numpy(p[:512])
-    d = torch.cdist(t, t)
-    d.fill_diagonal_(float("inf"))
-    return float(d.min(1).values.median())
+    """The start cloud's typical spacing (its first 512 points), 1 cm for a single point."""
+    return median_nearest_distance([p[:512]]) or 0.01

@@ -94,7 +94,7 @@ def _mean(values) -> float | None:
 
 
 def summary_numbers(metrics: dict) -> dict:
-    """What the CLI prints after a run (``intphys.cli.pipeline_summary``)."""
+    """What the CLI prints after a run (``intphys.run_summary.pipeline_summary``)."""
     ours, base = metrics["methods"]["learned"], metrics["methods"]["copy_last"]
     return {
         "chamfer": {s: v["chamfer_mean"] for s, v in ours.items()},

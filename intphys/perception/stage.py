@@ -21,40 +21,18 @@ import numpy as np
 import torch
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from intphys.perception.data import MultiViewDataModule
 from intphys.perception.encoder import EncoderWeightsError
 from intphys.perception.module import PerceptionModule
 from intphys.shared.config import grid_extent_m, grid_voxel_m
-from intphys.shared.dataset import DatasetIndex, MissingStageOutput, generation_key, make_command, write_json_atomic
-from intphys.shared.keys import config_key
-from intphys.shared.training import (fast_dev_run_suffix, load_checkpoint, make_trainer, resume_checkpoint,
-                                     save_fast_dev_run)
+from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
+from intphys.shared.paths import perception_dir, perception_key
+from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint, save_fast_dev_run
 
 log = logging.getLogger("intphys.perception")
 DONE = "done.json"
-
-
-# ---- keys and folders -----------------------------------------------------------------
-
-def _perception_cfg(cfg: DictConfig) -> dict:
-    """The perception settings a trained NeRF depends on: not the read-out (points stage),
-    not the class paths of module and data (code, as the generation key leaves out the
-    scene class; adding them kept every trained NeRF's key)."""
-    p = OmegaConf.to_container(cfg.perception, resolve=True)
-    p.pop("readout", None)
-    for group in ("module", "data"):
-        p[group].pop("_target_", None)
-    return p
-
-
-def perception_key(cfg: DictConfig) -> str:
-    return config_key(_perception_cfg(cfg), generation_key(cfg), cfg.seed) + fast_dev_run_suffix(cfg)
-
-
-def perception_dir(cfg: DictConfig) -> Path:
-    return DatasetIndex.from_config(cfg).stage_dir("perception", perception_key(cfg))
 
 
 # ---- building -------------------------------------------------------------------------

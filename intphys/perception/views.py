@@ -116,10 +116,3 @@ def encode_views(encoder: nn.Module, images: Tensor, K: Tensor, E: Tensor) -> So
         raise ValueError(f"cameras must be K (B, V, 3, 3), E (B, V, 4, 4); got {tuple(K.shape)}, {tuple(E.shape)}")
     f = encoder(images.reshape(B * V, 3, H, W))
     return SourceViews(f.reshape(B, V, *f.shape[1:]), K, E, (H, W))
-
-
-def select_views(images: Tensor, K: Tensor, E: Tensor, idx: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """Gather views per frame: images (B, V, ...), K, E, idx (B, Vs) long -> (B, Vs, ...)."""
-    def g(t: Tensor) -> Tensor:
-        return torch.gather(t, 1, idx.view(*idx.shape, *([1] * (t.dim() - 2))).expand(-1, -1, *t.shape[2:]))
-    return g(images), g(K), g(E)

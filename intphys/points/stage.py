@@ -18,13 +18,13 @@ import h5py
 import numpy as np
 from omegaconf import DictConfig
 
-from intphys.perception.stage import load_trained, perception_key
+from intphys.perception.stage import load_trained
 from intphys.points.extract import Grid, PointExtractor
 from intphys.points.quality import chamfer_by_class
-from intphys.shared.config import fps_ratio, grid_extent_m, grid_resolution
+from intphys.shared.config import fps_ratio
 from intphys.shared.dataset import SPLIT_NAMES, DatasetIndex, write_json_atomic
 from intphys.shared.episode import read_episode
-from intphys.shared.keys import config_key
+from intphys.shared.paths import perception_key, points_dir, points_key, readout_grid
 from intphys.shared.points_io import read_point_clouds, write_point_clouds
 from intphys.shared.training import resolve_accelerator
 
@@ -33,19 +33,8 @@ log = logging.getLogger("intphys.points")
 
 def read_grid(cfg: DictConfig) -> Grid:
     """The read-out grid of the scenario at this scale."""
-    sc = cfg.scenario
-    return Grid(tuple(float(c) for c in sc.grid.center_m), grid_extent_m(sc), grid_resolution(sc, cfg.scale))
-
-
-def points_key(cfg: DictConfig) -> str:
-    g = read_grid(cfg)
-    return config_key(perception_key(cfg), cfg.perception.readout, [g.centre, g.extent, g.resolution],
-                      fps_ratio(cfg.scenario, cfg.scale), list(cfg.scenario.classes))
-
-
-def points_dir(cfg: DictConfig) -> Path:
-    """Folder of the inferred point clouds: ``<dataset root>/points/<points key>``."""
-    return DatasetIndex.from_config(cfg).stage_dir("points", points_key(cfg))
+    centre, extent, resolution = readout_grid(cfg)
+    return Grid(centre, extent, resolution)
 
 
 def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:

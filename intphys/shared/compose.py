@@ -11,6 +11,12 @@ from omegaconf import DictConfig, open_dict
 CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")   # the repository's conf/
 
 
+def scenario_names() -> tuple[str, ...]:
+    """Every scene of ``conf/scenario/`` (its yaml files' names), sorted: the scenes a
+    command loops over by default, so a new scene's yaml adds it everywhere."""
+    return tuple(sorted(p.stem for p in (Path(CONF_DIR) / "scenario").glob("*.yaml")))
+
+
 def compose_config(overrides: list[str] | None = None, output_root: str | Path | None = None) -> DictConfig:
     """``conf/config.yaml`` with ``overrides``; cache and outputs under ``output_root``.
 

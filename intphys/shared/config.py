@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from pathlib import Path
 
 from hydra.utils import get_class
 from omegaconf import DictConfig
@@ -74,14 +75,14 @@ def validate(cfg: DictConfig) -> None:
     validate_scenario(cfg.scenario)
     validate_generate(cfg.generate)
     validate_eval(cfg.eval)
+    _subset(cfg.eval, "fast_actions_settings", list(cfg.scenario.settings))
     validate_perception(cfg.perception, cfg.scale, cfg.scenario)
     validate_dynamics(cfg.dynamics)
+    validate_trainer(cfg.trainer)
+    validate_logger(cfg.logger)
+    validate_callbacks(cfg.callbacks)
     validate_dynamics_steps(cfg.dynamics, cfg.scale)
     validate_epochs(cfg.dynamics, cfg.scenario)
-    factor = cfg.scale.fps_ratio_factor
-    if isinstance(factor, DictConfig):
-        _require(cfg.scenario.name in factor or "default" in factor, "scale.fps_ratio_factor", dict(factor),
-                 f"a number, or a mapping with an entry for scenario {cfg.scenario.name!r} or 'default'")
 
 
 def validate_dynamics_steps(d: DictConfig, scale: DictConfig) -> None:
@@ -146,7 +147,44 @@ def _fraction(cfg: DictConfig, key: str, closed_low: bool = True) -> None:
 
 def _optimizer(cfg: DictConfig) -> None:
     _require(bool(_get(cfg, "_target_")), _path(cfg, "_target_"), cfg.get("_target_"), "an optimizer class path")
+    _target(cfg)
     _positive_float(cfg, "lr")
+
+
+PLATEAU_MODES = ("min", "max")
+
+
+def _scheduler(cfg: DictConfig | None) -> None:
+    """``null`` (a constant rate) or a ``_partial_`` scheduler factory whose class imports;
+    a plateau rule's ``mode``, ``factor`` and ``patience`` are checked as well."""
+    if cfg is None:
+        return
+    _target(cfg)
+    if "mode" in cfg:
+        _one_of(cfg, "mode", PLATEAU_MODES)
+    if "factor" in cfg:
+        _fraction(cfg, "factor", closed_low=False)
+    if "patience" in cfg:
+        _positive_int(cfg, "patience", minimum=0)
+    if "T_max" in cfg:                      # a cosine schedule's length, in optimizer steps
+        t_max = _get(cfg, "T_max")
+        _require(isinstance(t_max, int) and not isinstance(t_max, bool) and t_max >= 1, _path(cfg, "T_max"), t_max,
+                 "an integer >= 1 (optimizer steps; it follows dynamics.max_steps at small scale: "
+                 "set one, or switch the schedule off with dynamics.scheduler=null)")
+    if "eta_min" in cfg:
+        _non_negative_float(cfg, "eta_min")
+
+
+def _finite_number(cfg: DictConfig, key: str) -> None:
+    value = _get(cfg, key)
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
+             _path(cfg, key), value, "a finite number")
+
+
+def _optional_existing_file(cfg: DictConfig, key: str) -> None:
+    value = _get(cfg, key)
+    _require(value is None or Path(str(value)).is_file(), _path(cfg, key), value,
+             "null, or the path of an existing local file (weights are never downloaded)")
 
 
 BACKBONES = ("resnet18", "resnet34")
@@ -167,6 +205,7 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
     for group in (p.encoder, p.field, p.renderer, p.module, p.data):
         _target(group)
     _one_of(p.encoder, "backbone", BACKBONES)
+    _optional_existing_file(p.encoder, "weights")
     _positive_int(p.encoder, "n_layers")
     for key in ("width", "n_blocks"):
         _positive_int(p.field, key)
@@ -176,6 +215,7 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
     for key in ("n_freqs", "n_dir_freqs"):
         _positive_int(p.field, key, minimum=0)
     _positive_float(p.field, "density_scale")
+    _finite_number(p.field, "density_bias")
     for key in ("n_samples", "chunk_rays", "n_probe"):
         _positive_int(p.renderer, key)
     _positive_int(p.renderer, "n_fine", minimum=0)
@@ -185,6 +225,7 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
     _bool(p.module, "hull")
     _positive_int(p.module, "hull_dilate_px", minimum=0)
     _optimizer(p.optimizer)
+    _scheduler(p.get("scheduler"))
     d = p.data
     for key in ("frames_per_batch", "rays_per_frame", "val_frames", "val_rays", "frame_stride"):
         _positive_int(d, key)
@@ -240,7 +281,12 @@ def validate_dynamics(d: DictConfig) -> None:
     _one_of(d.data, "source", ("inferred", "particles"))
     _bool(d.data, "burn_in")
     _bool(d.module, "observed_history")
+    if d.module.observed_history and d.data.source != "particles":
+        raise ConfigError("invalid config: dynamics.module.observed_history=true needs "
+                          "dynamics.data.source=particles (inferred clouds have no correspondence); "
+                          "allowed with dynamics.data.source=inferred: false")
     _non_negative_float(d.module, "input_noise_m")
+    _positive_int(d.module, "figure_steps")
     _positive_int(d.data, "horizon")
     _optional_positive_int(d.data, "val_horizon")
     for key in ("batch_size", "start_stride"):
@@ -248,6 +294,7 @@ def validate_dynamics(d: DictConfig) -> None:
     _optional_positive_int(d.data, "max_particles")
     _positive_int(d.data, "num_workers", minimum=0)
     _optimizer(d.optimizer)
+    _scheduler(d.get("scheduler"))
     _optional_positive_float(d, "max_time_s")
     _optional_positive_int(d, "max_steps")
     _optional_positive_int(d, "num_threads")
@@ -284,6 +331,7 @@ def settle_frames(cfg: DictConfig) -> int:
 
 def validate_generate(g: DictConfig) -> None:
     _one_of(g, "engine", ENGINES)
+    _bool(g, "strict")
     _positive_int(g, "settle_frames", minimum=0)
     _positive_int(g, "max_retries", minimum=0)
     _positive_float(g, "speed_factor")
@@ -295,17 +343,12 @@ def validate_generate(g: DictConfig) -> None:
 
 
 def validate_scale(scale: DictConfig) -> None:
-    for key in ("trajectories_per_setting", "frames", "views", "resolution", "shape_points"):
+    for key in ("trajectories_per_setting", "frames", "views", "resolution", "shape_points", "gt_max_particles"):
         _positive_int(scale, key)
     _require(scale.frames >= 3, "scale.frames", scale.frames, "an integer >= 3 (velocities need history)")
     for key in ("particle_count_factor", "substep_factor", "grid_resolution_factor"):
         _positive_float(scale, key)
-    factor = _get(scale, "fps_ratio_factor")
-    if isinstance(factor, DictConfig):     # one factor per scene
-        for name in factor:
-            _positive_float(factor, name)
-    else:
-        _positive_float(scale, "fps_ratio_factor")
+    _positive_float(scale, "fps_ratio_factor")
     _require(scale.particle_count_factor <= 1.0, "scale.particle_count_factor", scale.particle_count_factor,
              "a number in (0, 1]")
 
@@ -325,6 +368,11 @@ def validate_scenario(sc: DictConfig) -> None:
     _positive_float(sc, "delta")
     _positive_float(sc, "d_min")
     _require(0 < sc.fps_ratio <= 1, "scenario.fps_ratio", sc.fps_ratio, "a number in (0, 1]")
+    own = sc.get("fps_ratio_factor")
+    _require(own is None or isinstance(own, DictConfig), "scenario.fps_ratio_factor", own,
+             "null, or a mapping from scale names to factors ({small: 4.0})")
+    for name in own or {}:
+        _positive_float(own, name)
     _positive_int(sc.grid, "resolution", minimum=2)
     _positive_float(sc.grid, "extent")
     _one_of(sc.grid, "extent_unit", EXTENT_UNITS)
@@ -344,6 +392,60 @@ def validate_scenario(sc: DictConfig) -> None:
     _require(len(cams.elevations_deg) == len(cams.azimuths_deg), "scenario.cameras.azimuths_deg",
              list(cams.azimuths_deg), "as many entries as scenario.cameras.elevations_deg")
     _require(0 < cams.fov_deg < 180, "scenario.cameras.fov_deg", cams.fov_deg, "a number in (0, 180)")
+
+
+# Trainer arguments each stage sets itself (make_trainer): given in ``trainer``, they would
+# be replaced without a word, so they are refused with the key that sets them.
+STAGE_SET_TRAINER_KEYS = {
+    "max_epochs": "perception.train.max_epochs (perception), dynamics.epochs (dynamics)",
+    "max_steps": "perception.train.max_steps (perception), dynamics.max_steps (dynamics)",
+    "max_time": "dynamics.max_time_s",
+    "logger": "the logger group (logger=tensorboard | none)",
+    "callbacks": "the callbacks group (+callbacks.<name>={_target_: ...})",
+    "default_root_dir": "paths.cache_dir (each stage trains in its cache folder)",
+}
+PRECISIONS = ("64-true", "32-true", "16-true", "bf16-true", "16-mixed", "bf16-mixed", "64", "32", "16", "bf16",
+              64, 32, 16)
+
+
+def validate_trainer(t: DictConfig) -> None:
+    """``conf/trainer``: a Lightning Trainer built by ``instantiate``; any Trainer flag may be
+    added (``+trainer.<flag>=...``), except those the stages set."""
+    _target(t)
+    for key, instead in STAGE_SET_TRAINER_KEYS.items():
+        if key in t:
+            raise ConfigError(f"invalid config: trainer.{key}={t[key]!r} is set by each stage; "
+                              f"allowed: leave it out and use {instead}")
+    _one_of(t, "accelerator", (*DEVICES, "gpu"))
+    _one_of(t, "precision", PRECISIONS)
+    devices = _get(t, "devices")
+    _require(devices == "auto" or (isinstance(devices, int) and not isinstance(devices, bool) and devices >= 1),
+             "trainer.devices", devices, "an integer >= 1 | auto")
+    for key in ("num_nodes", "log_every_n_steps"):
+        if key in t:
+            _positive_int(t, key)
+    for key in ("enable_progress_bar", "enable_model_summary", "deterministic"):
+        if key in t:
+            _bool(t, key)
+    if "gradient_clip_val" in t:
+        _optional_positive_float(t, "gradient_clip_val")
+
+
+def validate_logger(lg: DictConfig) -> None:
+    """``conf/logger``: none (no ``_target_``) or a Lightning logger class."""
+    if lg.get("_target_"):
+        _target(lg)
+
+
+def validate_callbacks(cb: DictConfig) -> None:
+    """``conf/callbacks``: every entry names its class (``_target_``); null removes one."""
+    for name in cb:
+        node = cb[name]
+        if node is None:
+            continue
+        _require(isinstance(node, DictConfig) and "_target_" in node, f"callbacks.{name}",
+                 node if not isinstance(node, DictConfig) else dict(node), "a mapping with a _target_ class path")
+        _target(node)
 
 
 # ---- derived lengths -------------------------------------------------------------------
@@ -381,12 +483,12 @@ def grid_voxel_m(sc: DictConfig, scale: DictConfig) -> float:
 
 def fps_ratio(sc: DictConfig, scale: DictConfig) -> float:
     """Share of the read-out points farthest point sampling keeps: the scene's (paper)
-    ratio x the scale's ``fps_ratio_factor`` (a number, or one per scene with a 'default'), at most 1. A coarser grid has fewer
+    ratio x the scale's ``fps_ratio_factor`` (the scene's own for this scale, when its
+    ``scenario.fps_ratio_factor`` names the scale), at most 1. A coarser grid has fewer
     occupied cells, so a coarse scale keeps a larger share to reach graphs of a few
     hundred nodes (docs/dynamics.md)."""
-    factor = scale.get("fps_ratio_factor", 1.0)
-    if isinstance(factor, DictConfig):
-        factor = factor[sc.name] if sc.name in factor else factor["default"]
+    own = sc.get("fps_ratio_factor") or {}
+    factor = own[scale.name] if scale.name in own else scale.get("fps_ratio_factor", 1.0)
     return min(1.0, float(sc.fps_ratio) * float(factor))
 
 

@@ -15,6 +15,8 @@ Chamfer, EMD and the spacing loss share one unit and their weights mean what the
   sampling (``fps_indices``) to the size of ``pred``, so sparsity does not set the number;
   ``late_start(H)``: the first step of a rollout's late third, where it is scored.
 - ``voxel_subsample(points, voxel)``: one point per occupied voxel (shape surfaces).
+- ``median_nearest_distance(clouds)``: the typical spacing of a set of clouds (the
+  spacing loss's d_min, the stiff cases' jitter).
 
 Empty sets: two empty sets are at distance 0; one empty and one non-empty set have no
 defined Chamfer/EMD and raise ``ValueError`` (callers that can meet them, such as the
@@ -154,3 +156,20 @@ def voxel_subsample(points: np.ndarray, voxel: float) -> np.ndarray:
     cells = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
     _, first = np.unique(cells, axis=0, return_index=True)
     return np.sort(first)
+
+
+def median_nearest_distance(clouds, max_clouds: int = 64) -> float | None:
+    """Median distance from a point to its nearest neighbour in its own cloud (metres),
+    pooled over up to ``max_clouds`` of ``clouds`` (a sequence of (N_i, 3) arrays) spread
+    evenly through them; None when no cloud has 2 points."""
+    usable = [c for c in clouds if len(c) >= 2]
+    if not usable:
+        return None
+    step = max(1, len(usable) // max_clouds)
+    nearest = []
+    for pts in usable[::step]:
+        t = torch.as_tensor(np.asarray(pts))
+        d = torch.cdist(t, t)
+        d.fill_diagonal_(float("inf"))
+        nearest.append(d.min(1).values)
+    return float(torch.cat(nearest).median())

@@ -1,4 +1,6 @@
-"""Process-wide CPU settings that make many short tensor operations cheaper.
+"""Process-wide settings of a run: the allocator, and the libraries' logging.
+
+``keep_freed_memory``: CPU settings that make many short tensor operations cheaper.
 
 PyTorch's CPU tensors come straight from the C library's ``malloc``. glibc serves blocks
 of 128 KiB and more with a fresh ``mmap`` and unmaps them on free, so every (E, 150)
@@ -7,6 +9,8 @@ touch. A dynamics step at 300 nodes allocates a few dozen such buffers: measured
 2-core machine, the allocator's page faults were a third of the step (11.2 -> 7.3 ms,
 ``benchmarks/bench_dynamics.py`` prints both). Raising glibc's mmap and trim thresholds
 keeps freed blocks in the heap for reuse instead.
+
+``tidy_library_logging``: one copy of each Lightning message, without its adverts.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import ctypes
 import ctypes.util
 import functools
 import logging
+import warnings
 
 log = logging.getLogger(__name__)
 
@@ -67,3 +72,33 @@ def die_with_parent(parent_pid: int | None = None) -> bool:
     if parent_pid is not None and os.getppid() != parent_pid:
         os._exit(1)
     return ok
+
+
+class _DropAdverts(logging.Filter):
+    """Drops Lightning's advertising tips (they say nothing about this run)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not (record.name.startswith("lightning") and "Tip:" in record.getMessage())
+
+
+def _add_filter_once(target) -> None:
+    if not any(isinstance(f, _DropAdverts) for f in target.filters):   # multirun: once per process
+        target.addFilter(_DropAdverts())
+
+
+def tidy_library_logging() -> None:
+    """One copy of each Lightning message: its own console handlers go, Hydra's root
+    handlers (console + the run's log file) keep receiving them."""
+    import lightning.pytorch  # noqa: F401 - its import adds the console handler removed here
+
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
+        logger = logging.getLogger(name)
+        for handler in list(logger.handlers):
+            logger.removeHandler(handler)
+        logger.propagate = True
+        _add_filter_once(logger)
+    # Lightning logs through child loggers too; a filter on the root's handlers catches them.
+    for handler in logging.getLogger().handlers:
+        _add_filter_once(handler)
+    # Library-internal deprecation notices a user can do nothing about.
+    warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")

@@ -1,15 +1,13 @@
 """The registry of pipeline stages: their order, and where each one's ``run(cfg)`` lives.
 
-The CLI dispatches through it, the config validation checks ``stage=`` against it, and
-docs/architecture.md lists it. Stage ``s`` lives in the package ``intphys.<s>``; its
+The CLI dispatches through it (``intphys.cli.stage_runner`` imports the stage's module,
+the last in the import order, so nothing here imports a stage), the config validation
+checks ``stage=`` against it, and docs/architecture.md lists it. Stage ``s`` lives in the package ``intphys.<s>``; its
 ``stage.py`` exposes ``run(cfg) -> dict`` (a summary). A stage may import earlier stages
 and ``intphys.shared``, never a later one (tests/test_architecture.py checks it).
 """
 
 from __future__ import annotations
-
-import importlib
-from collections.abc import Callable
 
 # Pipeline order: each stage reads what the stages before it wrote.
 PIPELINE = ("generate", "perception", "points", "dynamics", "evaluate")
@@ -22,9 +20,3 @@ def stage_module(name: str) -> str:
     if name not in PIPELINE:
         raise ValueError(f"stage={name!r}; allowed: {' | '.join(PIPELINE)}")
     return f"intphys.{name}.stage"
-
-
-def stage_runner(name: str) -> Callable:
-    """The ``run(cfg)`` of stage ``name``, imported on demand (a stage's dependencies,
-    such as the physics engine, load only when it runs)."""
-    return importlib.import_module(stage_module(name)).run

@@ -57,6 +57,8 @@ def make_callbacks(cfg: DictConfig, ckpt_dir: Path, monitor: str, with_logger: b
     ``monitor``) and ``last`` into ``ckpt_dir``; none that needs what the run lacks."""
     out = []
     for name, node in (cfg.get("callbacks") or {}).items():
+        if node is None:                      # `callbacks.<name>=null` removes one
+            continue
         if name in ("checkpoint", "last_checkpoint"):
             if cfg.trainer.get("fast_dev_run"):
                 continue
@@ -82,12 +84,19 @@ def make_trainer(cfg: DictConfig, stage: str, ckpt_dir: Path, max_epochs: int,
 def optimizers(parameters, optimizer_factory, scheduler_factory=None, monitor: str = "val/loss"):
     """``configure_optimizers``'s answer for both trained stages: the optimizer from its
     ``_partial_`` config (``optimizer_factory(params=...)``) and, when given, the scheduler
-    (``scheduler_factory(optimizer=...)``) stepped once per epoch on ``monitor``."""
+    (``scheduler_factory(optimizer=...)``).
+
+    One convention for every scheduler: a plateau rule (``ReduceLROnPlateau``) steps once
+    per epoch on ``monitor``; any other steps after every optimizer step, so its lengths
+    (``T_max``, ``step_size``, ...) count optimizer steps, as the step budget does
+    (``dynamics.max_steps``)."""
     opt = optimizer_factory(params=parameters)
     if scheduler_factory is None:
         return opt
-    return {"optimizer": opt, "lr_scheduler": {"scheduler": scheduler_factory(optimizer=opt), "monitor": monitor,
-                                               "interval": "epoch"}}
+    scheduler = scheduler_factory(optimizer=opt)
+    if isinstance(scheduler, torch.optim.lr_scheduler.ReduceLROnPlateau):
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": scheduler, "monitor": monitor, "interval": "epoch"}}
+    return {"optimizer": opt, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
 
 
 def fast_dev_run_suffix(cfg: DictConfig) -> str:

@@ -68,7 +68,7 @@ def test_missing_clouds_name_the_command(toy_dataset, monkeypatch):
 
     monkeypatch.setitem(sys.modules, "intphys.perception.stage", None)   # perception not built
     with pytest.raises(FileNotFoundError, match="stage=points scenario=fluid_pour scale=tiny"):
-        stage.points_dir(cfg)
+        stage.existing_points_dir(cfg)
 
 
 def test_velocity_scale_ignores_static_shapes(toy_dataset):

@@ -26,13 +26,13 @@ SCENES = ["fluid_pour", "fluid_cube_shake", "granular_push"]
 @pytest.fixture
 def synthetic(make_cfg, tmp_path, monkeypatch):
     """``synthetic(scene, overrides)`` -> cfg with the lead's analytic dataset and
-    pseudo-inferred clouds; ``stage.points_dir`` points at them."""
+    pseudo-inferred clouds; ``stage.existing_points_dir`` points at them."""
 
     def _make(scene, overrides=()):
         cfg = make_cfg([f"scenario={scene}", "stage=dynamics", *overrides])
         write_synthetic_dataset(cfg)
         points = pseudo_inferred_clouds(cfg, tmp_path / "points")
-        monkeypatch.setattr(stage, "points_dir", lambda _cfg: points)
+        monkeypatch.setattr(stage, "existing_points_dir", lambda _cfg: points)
         return cfg
 
     return _make
@@ -127,7 +127,7 @@ def test_learned_dynamics_beats_copy_last(toy_dataset, monkeypatch):
     to the clouds than copying the last frame."""
     cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.epochs=4", "dynamics.data.horizon=4"],
                               T=24, splits={"train": 8, "val": 1, "test": 2})
-    monkeypatch.setattr(stage, "points_dir", lambda _cfg: points)
+    monkeypatch.setattr(stage, "existing_points_dir", lambda _cfg: points)
     summary = stage.run(cfg)
     assert summary["test_chamfer"] < 0.8 * summary["copy_last_chamfer"], summary
 

@@ -9,7 +9,7 @@ import torch
 from handmade import make_episode
 from omegaconf import OmegaConf, open_dict
 
-from intphys.cli import pipeline_summary
+from intphys.run_summary import pipeline_summary
 from intphys.dynamics import copy_last
 from intphys.evaluate.figures import make_figures, video_input
 from intphys.evaluate.methods import active_methods, bf16_rollouts_on

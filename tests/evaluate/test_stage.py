@@ -86,3 +86,16 @@ def test_run_evaluate_writes_motion_quantities_floor_and_rollouts(pour, monkeypa
     for name in ("chamfer_matched_per_step.png", "poured_fraction_per_step.png", "chamfer_per_step.png"):
         assert (out / name).exists()
     assert list(out.glob("rollout_test_*.gif")) and list((Path(cfg.logger.save_dir) / "evaluate").rglob("events.*"))
+
+
+def test_missing_inputs_name_the_command_that_makes_them(pour):
+    """Without inferred clouds the stage names the points stage; with clouds but no trained
+    model, the dynamics stage; both before any rollout runs."""
+    from intphys.shared.dataset import MissingStageOutput
+
+    cfg = pour
+    with pytest.raises(MissingStageOutput, match=r"no inferred point clouds .*stage=points scenario=fluid_pour"):
+        stage.run(cfg)
+    fake_clouds(cfg, DatasetIndex.from_config(cfg))
+    with pytest.raises(MissingStageOutput, match=r"no trained dynamics model .*stage=dynamics scenario=fluid_pour"):
+        stage.run(cfg)

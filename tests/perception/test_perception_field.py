@@ -5,7 +5,7 @@ import torch
 from omegaconf import OmegaConf
 
 from intphys.perception.field import ConditionedField, PositionalEncoding, masked_view_mean
-from intphys.perception.views import SourceViews, encode_views, select_views
+from intphys.perception.views import SourceViews, encode_views
 from intphys.shared.cameras import camera_rig
 
 CAMS = OmegaConf.create({"target_m": [0.0, 0.0, 0.2], "radius_m": 1.0, "elevations_deg": [20, 45, 20, 70],
@@ -64,13 +64,9 @@ def test_field_checks_its_arguments():
         views().sample(torch.rand(3, 5, 3))
 
 
-def test_positional_encoding_and_view_selection():
+def test_positional_encoding_sizes():
     pe = PositionalEncoding(4)
     assert pe(torch.rand(7, 3)).shape == (7, 3 * 9) == (7, pe.out_dim)
-    imgs, K, E = torch.rand(2, 4, 3, 8, 8), torch.rand(2, 4, 3, 3), torch.rand(2, 4, 4, 4)
-    idx = torch.tensor([[0, 2], [1, 3]])
-    si, sK, sE = select_views(imgs, K, E, idx)
-    assert si.shape == (2, 2, 3, 8, 8) and torch.equal(si[1, 0], imgs[1, 1]) and torch.equal(sE[0, 1], E[0, 2])
 
 
 def test_encode_views_shapes():

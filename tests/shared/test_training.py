@@ -45,3 +45,24 @@ def test_corrupt_checkpoint_is_named(tmp_path):
     bad.write_bytes(b"PK\x03\x04 truncated")
     with pytest.raises(CorruptCheckpointError, match=r"checkpoint .*best.ckpt is unreadable"):
         load_dynamics(bad)
+
+
+def test_a_plateau_rule_steps_per_epoch_any_other_scheduler_per_optimizer_step():
+    from functools import partial
+
+    import torch
+
+    from intphys.shared.training import optimizers
+
+    params = [torch.nn.Parameter(torch.zeros(2))]
+    adam = partial(torch.optim.Adam, lr=1e-3)
+    assert isinstance(optimizers(params, adam), torch.optim.Adam)
+    plateau = optimizers(params, adam, partial(torch.optim.lr_scheduler.ReduceLROnPlateau, factor=0.2))
+    assert plateau["lr_scheduler"]["interval"] == "epoch" and plateau["lr_scheduler"]["monitor"] == "val/loss"
+    cosine = optimizers(params, adam, partial(torch.optim.lr_scheduler.CosineAnnealingLR, T_max=10, eta_min=1e-4))
+    assert cosine["lr_scheduler"]["interval"] == "step" and "monitor" not in cosine["lr_scheduler"]
+    sched = cosine["lr_scheduler"]["scheduler"]
+    for _ in range(10):
+        cosine["optimizer"].step()
+        sched.step()
+    assert abs(cosine["optimizer"].param_groups[0]["lr"] - 1e-4) < 1e-12     # at eta_min after T_max steps

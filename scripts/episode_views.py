@@ -1,6 +1,6 @@
 """Picture of one episode frame: the V views side by side (RGB above, masks below).
 
-    python -m intphys.generate.preview EPISODE.h5 --frame 20 --out docs/figures/x.png
+    python -m scripts.episode_views EPISODE.h5 --frame 20 --out docs/figures/x.png
 """
 
 from __future__ import annotations

@@ -1,0 +1,105 @@
+"""Where each stage's output lives: the cache keys and folders of the trained stages.
+
+Every later stage finds an earlier one's output through these functions, so they live
+here, stage-free, and no stage has to import a later one's module to find a path.
+
+    <dataset root>/perception/<perception key>/   the NeRF (perception stage)
+    <dataset root>/points/<points key>/           the inferred clouds (points stage)
+    <dataset root>/dynamics/<dynamics key>/       the graph model (dynamics stage)
+
+A key is a short hash of the config values that determine the output (``keys.config_key``):
+an unchanged config finds its finished output again, a changed one gets a new folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from intphys.shared.config import d_min_m, delta_m, dynamics_epochs, fps_ratio, grid_extent_m, grid_resolution
+from intphys.shared.dataset import DatasetIndex, MissingStageOutput, generation_key, make_command
+from intphys.shared.keys import config_key
+from intphys.shared.training import fast_dev_run_suffix
+
+# ---- perception -----------------------------------------------------------------------
+
+
+def _perception_cfg(cfg: DictConfig) -> dict:
+    """The perception settings a trained NeRF depends on: not the read-out (points stage),
+    not the class paths of module and data (code, as the generation key leaves out the
+    scene class; adding them kept every trained NeRF's key)."""
+    p = OmegaConf.to_container(cfg.perception, resolve=True)
+    p.pop("readout", None)
+    for group in ("module", "data"):
+        p[group].pop("_target_", None)
+    return p
+
+
+def perception_key(cfg: DictConfig) -> str:
+    """Key of a trained NeRF: its settings (read-out excluded), the generation key, the seed."""
+    return config_key(_perception_cfg(cfg), generation_key(cfg), cfg.seed) + fast_dev_run_suffix(cfg)
+
+
+def perception_dir(cfg: DictConfig) -> Path:
+    return DatasetIndex.from_config(cfg).stage_dir("perception", perception_key(cfg))
+
+
+# ---- points ---------------------------------------------------------------------------
+
+
+def readout_grid(cfg: DictConfig) -> tuple[tuple[float, float, float], float, int]:
+    """The read-out grid of the scenario at this scale: (centre m, extent m, cells per edge)."""
+    sc = cfg.scenario
+    return tuple(float(c) for c in sc.grid.center_m), grid_extent_m(sc), grid_resolution(sc, cfg.scale)
+
+
+def points_key(cfg: DictConfig) -> str:
+    """Key of the inferred clouds: the NeRF's key, the read-out settings, grid, FPS share, classes."""
+    centre, extent, resolution = readout_grid(cfg)
+    return config_key(perception_key(cfg), cfg.perception.readout, [centre, extent, resolution],
+                      fps_ratio(cfg.scenario, cfg.scale), list(cfg.scenario.classes))
+
+
+def points_dir(cfg: DictConfig) -> Path:
+    """Folder of the inferred point clouds: ``<dataset root>/points/<points key>``."""
+    return DatasetIndex.from_config(cfg).stage_dir("points", points_key(cfg))
+
+
+def existing_points_dir(cfg: DictConfig) -> Path:
+    """``points_dir(cfg)`` for a stage that reads it: a clear error naming the command
+    that makes the clouds when the folder is missing."""
+    path = Path(points_dir(cfg))
+    if not path.is_dir():
+        raise MissingStageOutput(f"no inferred point clouds at {path}. Make them with: {make_command('points', cfg)}")
+    return path
+
+
+# ---- dynamics -------------------------------------------------------------------------
+
+# Keys added to ``dynamics`` after models were cached: at these values they enter no key,
+# so the models trained before them stay valid; any other value makes a new key.
+KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None, "shape_pose": "current"}
+# Keys that set how fast a model trains, not which model: in no key.
+KEYS_NOT_HASHED = ("num_threads",)
+
+
+def radius_m(cfg: DictConfig) -> float:
+    """Neighbour threshold delta of this run: the scene's, times the ablation's factor,
+    times the scale's (coarser scales have coarser point clouds)."""
+    g = cfg.dynamics.graph
+    return delta_m(cfg.scenario) * float(g.delta_scale) * float(g.scale_delta_factor)
+
+
+def dynamics_key(cfg: DictConfig, source_key: str) -> str:
+    """Key of a trained model: its config, delta, d_min, the epochs it trains for (the
+    scene's when ``dynamics.epochs`` is null), its input clouds (``source_key``: the
+    points key, or the generation key for the simulator's particles) and the seed."""
+    d = OmegaConf.to_container(cfg.dynamics, resolve=True)
+    for name, neutral in KEYS_HASHED_ONLY_WHEN_SET.items():
+        if d.get(name, neutral) == neutral:
+            d.pop(name, None)
+    for name in KEYS_NOT_HASHED:
+        d.pop(name, None)
+    return config_key(d, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
+                      source_key, cfg.seed) + fast_dev_run_suffix(cfg)
