@@ -25,8 +25,9 @@ rollout of the process (oneDNN compiles its kernels for each new row count then)
 are inference (no gradient). Shared machines: the load average is printed with the table.
 
 "pyg": the same network and weights written with PyTorch Geometric's ``MessagePassing``
-(``benchmarks/pyg_peer.py``, checked equal to ours before timing; the column is left out
-when torch_geometric is not installed: ``pip install -e .[pyg]``).
+(``benchmarks/pyg_peer.py``, checked equal to ours before timing, on a random graph and on
+each size's own timed rollout to 1e-4 m; the column is left out when torch_geometric is
+not installed: ``pip install -e .[pyg]``).
 
 ``--allocator`` measures the glibc setting instead: it cannot be undone in a process, so
 child processes with and without it alternate (``--pairs`` of each) and time "step" and
@@ -154,6 +155,11 @@ def interleaved_medians(fns: dict, repeats: int, warmup: int = 3, first: dict | 
     return {name: statistics.median(ts) for name, ts in times.items()}
 
 
+def _positions(steps: list[torch.Tensor]) -> torch.Tensor:
+    """(H, N, 3): a rollout's predicted positions, step by step."""
+    return torch.stack([p.float().cpu() for p in steps])
+
+
 @torch.no_grad()
 def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dict:
     """Seconds per rollout step of each variant (and of the first step's graph build)."""
@@ -181,6 +187,10 @@ def bench_size(n_nodes: int, repeats: int, compile_network: bool = False) -> dic
         check_equal(make_simulator({}).network, peer)
         sim.network = peer
         fns["pyg"] = rollout_fn(sim, free, shapes)
+        # ... and on this size's own graphs: the whole timed rollout gives the same points.
+        diff = (_positions(fns["pyg"]()) - _positions(fns["default"]())).abs().max().item()
+        if diff > 1e-4:
+            raise AssertionError(f"{n_nodes} nodes: the PyG peer's rollout differs from ours by {diff:.2e} m")
     if compile_network:
         fns["compiled"] = rollout_fn(compiled_simulator(), free, shapes)
     first: dict[str, float] = {}

@@ -66,4 +66,6 @@ eval:
   # would emulate them, several times slower than float32. true | false force it.
   bf16_rollouts: auto
   stiff_cases: [long_horizon, fast_actions, dense_cloud, sparse_cloud]
-  fast_actions_settings: [env4]  # one trajectory each, generated with 2x the action speed
+  # Settings of the fast_actions case: one trajectory each, generated with 2x the action
+  # speed; null: the scene's last interpolate setting (env4 in the three scenes).
+  fast_actions_settings: null

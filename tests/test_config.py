@@ -216,3 +216,10 @@ def test_a_scene_may_settle_longer_than_the_default(make_cfg):
     assert settle_frames(make_cfg(["scenario=fluid_pour", "generate.settle_frames=7"])) == 7
     with pytest.raises(ConfigError, match="scenario.settle_frames=-1"):
         validate(make_cfg(["scenario=granular_push", "scenario.settle_frames=-1"]))
+
+
+def test_fast_actions_settings_default_to_the_scenes_last_interpolate_setting():
+    from intphys.shared.config import fast_actions_settings
+
+    assert fast_actions_settings(compose_cfg(["scenario=granular_push"])) == ["env4"]
+    assert fast_actions_settings(compose_cfg(["eval.fast_actions_settings=[env1,env2]"])) == ["env1", "env2"]

@@ -15,6 +15,7 @@ from intphys.evaluate.methods import learned_rollout
 from intphys.evaluate.rollouts import hold_last, run_rollout
 from intphys.evaluate.summary import bounded, max_speed
 from intphys.generate.stage import generate_isolated
+from intphys.shared.config import fast_actions_settings
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
 from intphys.shared.pointsets import fps_indices, median_nearest_distance
@@ -71,7 +72,7 @@ def fast_action_rollouts(cfg, roll, inputs, free, frame_stride: int = 1) -> list
     with open_dict(fast):
         fast.generate.speed_factor = float(cfg.generate.speed_factor) * 2
         fast.scale.trajectories_per_setting = 1
-        fast.scenario.settings = {k: cfg.scenario.settings[k] for k in cfg.eval.fast_actions_settings}
+        fast.scenario.settings = {k: cfg.scenario.settings[k] for k in fast_actions_settings(cfg)}
     try:
         ds = DatasetIndex.load(generate_isolated(fast)["root"])
     except Exception as e:  # noqa: BLE001 - reported in the stability table, not fatal

@@ -75,7 +75,8 @@ def validate(cfg: DictConfig) -> None:
     validate_scenario(cfg.scenario)
     validate_generate(cfg.generate)
     validate_eval(cfg.eval)
-    _subset(cfg.eval, "fast_actions_settings", list(cfg.scenario.settings))
+    if cfg.eval.get("fast_actions_settings") is not None:
+        _subset(cfg.eval, "fast_actions_settings", list(cfg.scenario.settings))
     validate_perception(cfg.perception, cfg.scale, cfg.scenario)
     validate_dynamics(cfg.dynamics)
     validate_trainer(cfg.trainer)
@@ -312,6 +313,15 @@ def validate_epochs(d: DictConfig, sc: DictConfig) -> None:
         _positive_int(sc, "dynamics_epochs")
     else:
         _positive_int(d, "epochs")
+
+
+def fast_actions_settings(cfg: DictConfig) -> list[str]:
+    """The settings the fast_actions stiff case regenerates: ``eval.fast_actions_settings``,
+    or when it is null the scene's last interpolate setting."""
+    chosen = cfg.eval.get("fast_actions_settings")
+    if chosen is not None:
+        return list(chosen)
+    return [[name for name, s in cfg.scenario.settings.items() if s.split == "interpolate"][-1]]
 
 
 def dynamics_epochs(d: DictConfig, sc: DictConfig) -> int:

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -63,3 +64,44 @@ def test_generation_child_asks_to_die_with_its_parent():
     from intphys.generate import stage
 
     assert "die_with_parent(parent_pid)" in inspect.getsource(stage._child)
+
+
+def spawned_children_of(pid: int) -> list[int]:
+    """Live multiprocessing children (``spawn_main``) whose parent is ``pid``, from /proc
+    (the resource tracker, which ends on its own when its pipe closes, is not one)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().split(")")[-1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except OSError:           # the process ended while listing
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z" and b"spawn_main" in cmdline:
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl(PR_SET_PDEATHSIG) is Linux's")
+def test_a_killed_generate_stage_takes_its_engine_child_with_it(tmp_path):
+    """The real thing: ``run.py stage=generate`` (Genesis, tiny scale) is killed with SIGKILL
+    once its spawned engine child has begun the dataset; the child must be gone within
+    seconds, not simulating on into the cache."""
+    root = Path(__file__).resolve().parents[2]
+    cache = tmp_path / "cache"
+    run = subprocess.Popen([sys.executable, str(root / "run.py"), "stage=generate", "scale=tiny",
+                            "scenario=granular_push", f"paths.cache_dir={cache}", f"hydra.run.dir={tmp_path / 'run'}"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+    deadline = time.time() + 300
+    kids: list[int] = []
+    while time.time() < deadline and not (kids and list(cache.rglob("episodes"))):   # inside generate_dataset
+        kids = spawned_children_of(run.pid)
+        assert run.poll() is None, "the generate stage ended before it could be killed"
+        time.sleep(0.05)
+    assert kids, "no engine child was spawned"
+    run.send_signal(signal.SIGKILL)
+    run.wait(10)
+    deadline = time.time() + 15
+    while any(alive(k) for k in kids) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not any(alive(k) for k in kids), "the engine child outlived its killed run.py"
