@@ -69,7 +69,7 @@ data:
 
 train:
   max_epochs: 30
-  max_steps: -1
+  max_steps: null              # optional cap on optimizer steps (null: the epochs decide), as dynamics.max_steps
 
 # Point read-out (stage=points). Not part of the perception cache key.
 readout:

@@ -51,7 +51,7 @@ perception:
     num_workers: 0
   train:
     max_epochs: 5               # 200 steps: about 3 minutes on 2 cores
-    max_steps: -1
+    max_steps: null
   readout:
     frames_per_encode: 16
     # A 3-minute NeRF is less sharp than the paper's: at 0.99 GranularPush had 27 empty

@@ -31,7 +31,7 @@ perception:
     num_workers: 0
   train:
     max_epochs: 2
-    max_steps: -1
+    max_steps: null
   readout:
     threshold: 0.9              # a few-step NeRF: as at small scale (conf/scale/small.yaml)
 dynamics:

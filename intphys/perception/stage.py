@@ -96,7 +96,7 @@ def run(cfg: DictConfig) -> dict:
     module = build_module(cfg, reference_rgb=dm.mean_foreground_rgb())
     t = cfg.perception.train
     trainer = make_trainer(cfg, "perception", ckpt_dir, max_epochs=t.max_epochs, monitor="val/loss",
-                           max_steps=t.max_steps)
+                           max_steps=-1 if t.max_steps is None else int(t.max_steps))
     resume = None if cfg.trainer.fast_dev_run else resume_checkpoint(ckpt_dir)
     if resume:
         log.info("[perception] resuming from %s", resume)

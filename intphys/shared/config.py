@@ -239,7 +239,7 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
     _bool(d, "preload")
     _positive_int(d, "num_workers", minimum=0)
     _positive_int(p.train, "max_epochs")
-    _positive_int(p.train, "max_steps", minimum=-1)
+    _optional_positive_int(p.train, "max_steps")
     r = p.readout
     for key in ("threshold", "occluder_threshold"):
         value = _get(r, key)

@@ -28,9 +28,12 @@ from intphys.shared.training import fast_dev_run_suffix
 def _perception_cfg(cfg: DictConfig) -> dict:
     """The perception settings a trained NeRF depends on: not the read-out (points stage),
     not the class paths of module and data (code, as the generation key leaves out the
-    scene class; adding them kept every trained NeRF's key)."""
+    scene class; adding them kept every trained NeRF's key). No step cap (null) hashes as
+    the -1 it was once written as."""
     p = OmegaConf.to_container(cfg.perception, resolve=True)
     p.pop("readout", None)
+    if p["train"].get("max_steps") is None:   # "no cap" was written -1 before: the same NeRFs
+        p["train"]["max_steps"] = -1
     for group in ("module", "data"):
         p[group].pop("_target_", None)
     return p
