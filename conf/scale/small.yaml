@@ -2,10 +2,11 @@
 defaults:
   # Cosine decay of the learning rate over the step budget, 3e-4 -> 3e-5 (a plateau rule in
   # epochs stopped the learning within a minute: epochs last seconds here). At a constant
-  # rate the models ended their 840 steps swinging (FluidPour's validation late Chamfer
-  # 0.064-0.090 over the last 10 epochs); decayed, the test late Chamfer fell in every scene
-  # (FluidPour 0.84x -> 0.75x copy-last's, FluidCubeShake 0.44x -> 0.39x, GranularPush
-  # 0.66x -> 0.60x; docs/dynamics.md, "The learning rate decays").
+  # rate the models ended their 840 steps swinging from epoch to epoch; decayed, the
+  # validation late Chamfer fell on FluidCubeShake and GranularPush (FluidPour: unchanged)
+  # and the test late Chamfer in every scene (FluidPour 0.84x -> 0.74x copy-last's,
+  # FluidCubeShake 0.44x -> 0.39x, GranularPush 0.66x -> 0.60x; docs/dynamics.md,
+  # "The learning rate decays").
   - override /dynamics/scheduler: cosine
   - _self_
 
