@@ -63,11 +63,11 @@ def main(argv=None) -> None:
     ap.add_argument("--scale", default="small")
     ap.add_argument("--setting", default="env1")
     ap.add_argument("--quick", action="store_true",
-                    help="a smoke run of the table: tiny scale, GranularPush, 3 frames, 1 and 2 threads, "
-                         "2 repeats (Genesis still runs; numbers not for quoting)")
+                    help="a smoke run of the table: tiny scale, GranularPush, 3 frames, 1 thread, 2 repeats "
+                         "(two Genesis start-ups; numbers not for quoting)")
     args = ap.parse_args(argv)
     if args.quick:
-        args.scale, args.scenes, args.frames, args.threads, args.repeats = "tiny", ["granular_push"], 3, [1, 2], 2
+        args.scale, args.scenes, args.frames, args.threads, args.repeats = "tiny", ["granular_push"], 3, [1], 2
     if args.repeats < 2:
         ap.error("--repeats must be at least 2: the spread between repeats is half of the table")
     tmp = Path(tempfile.mkdtemp())

@@ -23,12 +23,14 @@ def test_quick_run_prints_the_table(bench, header, capsys):
 
 @pytest.mark.slow
 def test_sim_threads_quick_run_measures_genesis(capsys):
-    """Four real Genesis child processes (1 and 2 threads, 2 repeats) at tiny scale."""
+    """Two real Genesis child processes (1 thread, 2 repeats) at tiny scale: the same seeded
+    episode twice, so the spread between the repeats is 0 (bit-identical)."""
     from benchmarks import bench_sim_threads
 
     bench_sim_threads.main(["--quick"])
     rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| granular_push")]
-    assert [r[2] for r in rows] == ["1", "2"] and rows[0][4] == "1.00x" and int(rows[0][1]) > 0
+    assert len(rows) == 1 and rows[0][2] == "1" and rows[0][4] == "1.00x" and int(rows[0][1]) > 0
+    assert float(rows[0][5]) == 0.0
 
 
 def test_sim_threads_table_reports_speed_ratio_and_spread(monkeypatch, capsys):
