@@ -37,7 +37,7 @@ from intphys.dynamics.inference import load_dynamics, rollout
 from intphys.dynamics.module import DynamicsModule
 from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.dynamics.probe import RolloutProbe
-from intphys.shared.config import ConfigError, d_min_m, dynamics_epochs
+from intphys.shared.config import check_observed_history, d_min_m, dynamics_epochs
 from intphys.shared.dataset import DatasetIndex, write_json_atomic
 from intphys.shared.materials import class_materials
 from intphys.shared.paths import dynamics_key, existing_points_dir, radius_m
@@ -54,9 +54,7 @@ GRAVITY_M_S2 = 9.81
 def build_datamodule(cfg: DictConfig, index: DatasetIndex, clouds_dir: Path | None) -> PointCloudDataModule:
     """``dynamics.data`` (``_target_``: the DataModule) with what the dataset and the scene give."""
     d = cfg.dynamics
-    if d.module.observed_history and d.data.source != "particles":
-        raise ConfigError("invalid config: dynamics.module.observed_history=true needs "
-                          "dynamics.data.source=particles (inferred clouds have no correspondence)")
+    check_observed_history(d)      # also at start-up; here for callers that build it directly
     # _partial_ first, objects second: instantiate would turn the DatasetIndex into a config.
     make = instantiate(d.data, _partial_=True)
     return make(index=index, points_dir=clouds_dir, classes=index.classes, materials=index.materials,

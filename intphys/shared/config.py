@@ -282,10 +282,7 @@ def validate_dynamics(d: DictConfig) -> None:
     _one_of(d.data, "source", ("inferred", "particles"))
     _bool(d.data, "burn_in")
     _bool(d.module, "observed_history")
-    if d.module.observed_history and d.data.source != "particles":
-        raise ConfigError("invalid config: dynamics.module.observed_history=true needs "
-                          "dynamics.data.source=particles (inferred clouds have no correspondence); "
-                          "allowed with dynamics.data.source=inferred: false")
+    check_observed_history(d)
     _non_negative_float(d.module, "input_noise_m")
     _positive_int(d.module, "figure_steps")
     _positive_int(d.data, "horizon")
@@ -304,6 +301,14 @@ def validate_dynamics(d: DictConfig) -> None:
     if d.checkpoint_metric != "val/loss" and d.data.source != "particles":
         raise ConfigError(f"invalid config: dynamics.checkpoint_metric={d.checkpoint_metric} scores rollouts "
                           f"with the simulator's particles; allowed with dynamics.data.source=inferred: val/loss")
+
+
+def check_observed_history(d: DictConfig) -> None:
+    """Observed velocities need correspondence: only the simulator's particles have it."""
+    if d.module.observed_history and d.data.source != "particles":
+        raise ConfigError("invalid config: dynamics.module.observed_history=true needs "
+                          "dynamics.data.source=particles (inferred clouds have no correspondence); "
+                          "allowed with dynamics.data.source=inferred: false")
 
 
 def validate_epochs(d: DictConfig, sc: DictConfig) -> None:

@@ -72,7 +72,7 @@ def points_dir(cfg: DictConfig) -> Path:
 def existing_points_dir(cfg: DictConfig) -> Path:
     """``points_dir(cfg)`` for a stage that reads it: a clear error naming the command
     that makes the clouds when the folder is missing."""
-    path = Path(points_dir(cfg))
+    path = points_dir(cfg)
     if not path.is_dir():
         raise MissingStageOutput(f"no inferred point clouds at {path}. Make them with: {make_command('points', cfg)}")
     return path

@@ -1,10 +1,11 @@
 """The registry of pipeline stages: their order, and where each one's ``run(cfg)`` lives.
 
-The CLI dispatches through it (``intphys.cli.stage_runner`` imports the stage's module,
-the last in the import order, so nothing here imports a stage), the config validation
-checks ``stage=`` against it, and docs/architecture.md lists it. Stage ``s`` lives in the package ``intphys.<s>``; its
-``stage.py`` exposes ``run(cfg) -> dict`` (a summary). A stage may import earlier stages
-and ``intphys.shared``, never a later one (tests/test_architecture.py checks it).
+The CLI dispatches through it (``intphys.cli.stage_runner`` imports the stage's module:
+the CLI is last in the import order, so nothing here imports a stage), the config
+validation checks ``stage=`` against it, and docs/architecture.md lists it. Stage ``s``
+lives in the package ``intphys.<s>``; its ``stage.py`` exposes ``run(cfg) -> dict`` (a
+summary). A stage may import earlier stages and ``intphys.shared``, never a later one
+(tests/test_architecture.py checks it).
 """
 
 from __future__ import annotations
