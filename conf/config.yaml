@@ -22,6 +22,9 @@ device: cpu          # cpu | cuda | auto
 # Data generation (stage=generate).
 generate:
   engine: genesis          # genesis | analytic (physics-free stand-in, for fast tests only)
+  # Processes that simulate at once, each a whole setting on one core (auto: one per
+  # available core). An episode is the same for any count; not part of the dataset key.
+  workers: auto
   settle_frames: 5         # frames the matter settles, shapes still, before frame 0
   max_retries: 2           # an episode failing the checks is re-simulated with 2x the substeps
   strict: false            # true: an episode still failing after the retries aborts the run

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import pytest
 
-from benchmarks import bench_dynamics, bench_generate, bench_points
+from benchmarks import bench_dynamics, bench_generate, bench_generate_workers, bench_points
 
 
 @pytest.mark.parametrize("bench, header", [
     (bench_dynamics, "| nodes | edges | avg neighbours | graph (ms) | step (ms) |"),
     (bench_generate, "| scene | scale | particles | substeps |"),
     (bench_points, "| scale | scene | grid | images | field |"),
-], ids=["dynamics", "generate", "points"])
+    (bench_generate_workers, "| workers | episodes | wall s | ratio vs 1 | same episodes as the baseline |"),
+], ids=["dynamics", "generate", "points", "generate_workers"])
 def test_quick_run_prints_the_table(bench, header, capsys):
     bench.main(["--quick"])
     out = capsys.readouterr().out
@@ -53,3 +54,10 @@ def test_sim_threads_table_reports_speed_ratio_and_spread(monkeypatch, capsys):
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| granular_push")]
     assert rows == ["| granular_push | 4 | 1 | 10.0 | 1.00x | 0 | 0 |",
                     "| granular_push | 4 | 2 | 5.0 | 0.50x | 0.001 | 0.001 |"]
+
+
+def test_generate_workers_quick_run_stores_the_same_episodes(capsys):
+    """1 and 2 spawned workers (analytic engine) store the same episodes: the table says so."""
+    bench_generate_workers.main(["--quick"])
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| ")][1:]
+    assert [r[0] for r in rows] == ["| 1", "| 2"] and all(r[1] == "11" and r[4] == "yes |" for r in rows)

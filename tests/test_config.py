@@ -83,6 +83,9 @@ def test_unknown_scenario_names_the_available_options():
     # every group, down to the keys a stage reads late
     ("eval.fast_actions_settings", ["nope"], "eval.fast_actions_settings=['nope']"),
     ("generate.strict", "maybe", "generate.strict='maybe'"),
+    ("generate.workers", "many", "generate.workers='many'"),
+    ("generate.workers", 0, "generate.workers=0"),
+    ("generate.workers", 1.5, "generate.workers=1.5"),
     ("scale.gt_max_particles", -5, "scale.gt_max_particles=-5"),
     ("dynamics.module.figure_steps", -1, "dynamics.module.figure_steps=-1"),
     ("dynamics.module.observed_history", True, "dynamics.module.observed_history=true needs"),

@@ -5,17 +5,15 @@ clamped count and the mean Chamfer."""
 
 from __future__ import annotations
 
-import copy
 import logging
 
 import numpy as np
-from omegaconf import open_dict
 
 from intphys.evaluate.methods import learned_rollout
 from intphys.evaluate.rollouts import hold_last, run_rollout
 from intphys.evaluate.summary import bounded, max_speed
 from intphys.generate.stage import generate_isolated
-from intphys.shared.config import fast_actions_settings
+from intphys.shared.config import fast_actions_config
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import read_episode
 from intphys.shared.pointsets import fps_indices, median_nearest_distance
@@ -68,13 +66,11 @@ def stiff_cases(cfg, model, inputs, free, bounds) -> list[dict]:
 
 
 def fast_action_rollouts(cfg, roll, inputs, free, frame_stride: int = 1) -> list:
-    fast = copy.deepcopy(cfg)  # a shallow DictConfig copy would share (and change) cfg.generate
-    with open_dict(fast):
-        fast.generate.speed_factor = float(cfg.generate.speed_factor) * 2
-        fast.scale.trajectories_per_setting = 1
-        fast.scenario.settings = {k: cfg.scenario.settings[k] for k in fast_actions_settings(cfg)}
+    """Rollouts on the fast-action episodes (made by the generate stage; generated here
+    when they are missing), each from the simulator's particles thinned (FPS) to the
+    inferred clouds' median size."""
     try:
-        ds = DatasetIndex.load(generate_isolated(fast)["root"])
+        ds = DatasetIndex.load(generate_isolated([fast_actions_config(cfg)])[0]["root"])
     except Exception as e:  # noqa: BLE001 - reported in the stability table, not fatal
         log.warning("fast-action episodes could not be generated: %s", e)
         return []

@@ -121,10 +121,28 @@ def container_walls(spec: SettingSpec, episode: Episode) -> list[tuple[np.ndarra
 
 
 def generate_dataset(cfg: DictConfig) -> dict:
-    """Generate (or finish) the dataset the config describes; return its summary."""
+    """Generate (or finish) the dataset the config describes, in this process; return its
+    summary. ``intphys.generate.pool`` runs the same settings in parallel processes."""
+    t_start = time.perf_counter()
+    names = list(cfg.scenario.settings)
+    bar = tqdm(total=len(names) * int(cfg.scale.trajectories_per_setting),
+               desc=f"generate {cfg.scenario.name}/{cfg.scale.name}", unit="episode")
+    outcomes, settings_meta = generate_settings(cfg, names, on_episode=lambda _name: bar.update())
+    bar.close()
+    summary = finish_dataset(cfg, outcomes, settings_meta, time.perf_counter() - t_start)
+    print_summary(summary)
+    return summary
+
+
+def generate_settings(cfg: DictConfig, settings: list[str],
+                      on_episode=None) -> tuple[list[EpisodeOutcome], dict[str, dict]]:
+    """Simulate, check, render and store every episode of ``settings`` (names of
+    ``scenario.settings``), each setting on a freshly built engine and its trajectories in
+    order, so an episode does not depend on which settings ran before it in the process.
+    Finished episodes are reused. ``on_episode(name)`` is called after each one.
+    Returns the outcomes and each setting's metadata (dataset.json's ``settings``)."""
     sc, scale, gen = cfg.scenario, cfg.scale, cfg.generate
-    root = dataset_root(cfg)
-    ep_dir = root / "episodes"
+    ep_dir = dataset_root(cfg) / "episodes"
     ep_dir.mkdir(parents=True, exist_ok=True)
     T = int(scale.frames)
     K, E = camera_rig(sc.cameras, n_views(scale, sc), int(scale.resolution))
@@ -132,11 +150,10 @@ def generate_dataset(cfg: DictConfig) -> dict:
                                  opacity=render_opacity(sc))
     outcomes: list[EpisodeOutcome] = []
     settings_meta = {}
-    n_total = len(sc.settings) * int(scale.trajectories_per_setting)
-    bar = tqdm(total=n_total, desc=f"generate {sc.name}/{scale.name}", unit="episode")
-    t_start = time.perf_counter()
     scene = make_scene(sc)
-    for s_idx, setting in enumerate(sc.settings):
+    order = list(sc.settings)
+    for setting in settings:
+        s_idx = order.index(setting)    # the episode seeds depend on the setting's place in the scene
         engine, engine_mult = None, None
         spec = scene.build_setting(scale, setting, substep_multiplier=gen.substep_multiplier * scale.substep_factor)
         settings_meta[setting] = {"split": sc.settings[setting].split, "params": OmegaConf.to_container(
@@ -151,7 +168,8 @@ def generate_dataset(cfg: DictConfig) -> dict:
                 except CorruptEpisodeError as e:
                     raise CorruptEpisodeError(f"{e}. Delete {path} to regenerate it.") from e
                 outcomes.append(EpisodeOutcome(name, "skipped", bytes=path.stat().st_size))
-                bar.update()
+                if on_episode:
+                    on_episode(name)
                 continue
             out = EpisodeOutcome(name, "failed")
             mult = 1.0
@@ -186,13 +204,22 @@ def generate_dataset(cfg: DictConfig) -> dict:
                 raise RuntimeError(f"episode {name} failed the stability checks after {out.attempts} attempts: "
                                    f"{out.stability['reason']}")
             outcomes.append(out)
-            bar.update()
-    bar.close()
-    meta = dataset_meta(cfg, root, outcomes, settings_meta)
-    write_json_atomic(root / "dataset.json", meta)
-    summary = summarise(cfg, root, outcomes, time.perf_counter() - t_start)
-    print_summary(summary)
-    return summary
+            if on_episode:
+                on_episode(name)
+    return outcomes, settings_meta
+
+
+def finish_dataset(cfg: DictConfig, outcomes: list[EpisodeOutcome], settings_meta: dict[str, dict],
+                   wall_time_s: float) -> dict:
+    """Write dataset.json (splits, statistics, settings) once every setting is done, in
+    the scene's setting order whatever order they ran in; return the summary."""
+    order = list(cfg.scenario.settings)
+    rank = {name: k for k, name in enumerate(order)}
+    outcomes = sorted(outcomes, key=lambda o: (rank[o.name.rsplit("_", 1)[0]], o.name))
+    settings_meta = {k: settings_meta[k] for k in order if k in settings_meta}
+    root = dataset_root(cfg)
+    write_json_atomic(root / "dataset.json", dataset_meta(cfg, root, outcomes, settings_meta))
+    return summarise(cfg, root, outcomes, wall_time_s)
 
 
 def episode_attrs(cfg, spec: SettingSpec, setting: str, name: str, index: int, out: EpisodeOutcome,

@@ -1,53 +1,45 @@
-"""Run data generation in a child process.
+"""stage=generate: the run's dataset and, when the evaluation has the fast_actions stiff
+case, that case's episodes (twice the action speed, their own cache key), made together
+by ``generate.workers`` processes (``intphys.generate.pool``).
 
 Genesis's compiled runtime and torch training do not share a process safely: a
 ``stage=all`` run that simulated and then trained crashed (SIGSEGV) at the first training
-step. So whenever later work follows in the same process, the engine runs in a spawned
-child and only the summary comes back.
+step. So the engine always runs in spawned children and only the summaries come back.
+The analytic stand-in engine (tests) runs in this process.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
+from omegaconf import DictConfig
 
-from omegaconf import DictConfig, OmegaConf
-
-from intphys.shared.runtime import die_with_parent
+from intphys.shared.config import fast_actions_config
 
 
-def _child(container: dict, queue, parent_pid: int) -> None:
-    import warnings
-
-    die_with_parent(parent_pid)   # a killed run.py must not leave the engine writing into the cache
-
-    # Genesis's kernel compiler warns about its own template cache on every start.
-    warnings.filterwarnings("ignore", message=r".*Template mapper caching disabled.*")
-    from intphys.generate.episodes import generate_dataset
-
-    try:
-        queue.put(("ok", generate_dataset(OmegaConf.create(container))))
-    except BaseException as e:  # noqa: BLE001 - re-raised in the parent
-        queue.put(("error", f"{type(e).__name__}: {e}"))
+def datasets_of_run(cfg: DictConfig) -> list[DictConfig]:
+    """The configs of every dataset a run simulates: its own, then the fast-action one."""
+    return [cfg] + ([fast_actions_config(cfg)] if "fast_actions" in cfg.eval.stiff_cases else [])
 
 
 def run(cfg: DictConfig) -> dict:
-    """The generate stage: simulate, render and store the scenario's episodes (cached)."""
-    return generate_isolated(cfg)
+    """The generate stage: simulate, render and store the run's datasets (cached); returns
+    the summary of the run's own dataset."""
+    return generate_isolated(datasets_of_run(cfg))[0]
 
 
-def generate_isolated(cfg: DictConfig) -> dict:
-    """``generate_dataset(cfg)`` in a spawned process; raises if the child failed."""
-    if cfg.generate.engine != "genesis":
+def generate_isolated(cfgs: list[DictConfig]) -> list[dict]:
+    """Generate (or finish) each dataset of ``cfgs``: Genesis in ``generate.workers``
+    spawned processes, the analytic engine here; one summary per dataset. Raises if a
+    worker failed."""
+    if cfgs[0].generate.engine != "genesis":
         from intphys.generate.episodes import generate_dataset
 
-        return generate_dataset(cfg)
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    proc = ctx.Process(target=_child, args=(OmegaConf.to_container(cfg, resolve=True), queue, os.getpid()))
-    proc.start()
-    status, payload = queue.get()
-    proc.join()
-    if status != "ok":
-        raise RuntimeError(f"data generation failed: {payload}")
-    return payload
+        return [generate_dataset(c) for c in cfgs]
+    from intphys.generate.pool import generate_in_workers
+
+    return generate_in_workers(cfgs, cfgs[0].generate.get("workers", "auto"), [dataset_label(c) for c in cfgs])
+
+
+def dataset_label(cfg: DictConfig) -> str:
+    """How the progress bar names a dataset: scene/scale, and the action speed if not 1x."""
+    speed = float(cfg.generate.speed_factor)
+    return f"{cfg.scenario.name}/{cfg.scale.name}" + ("" if speed == 1.0 else f" (actions {speed:g}x)")

@@ -7,12 +7,13 @@ numbers in the scenario file and the scene's ``unit_m`` — never written twice.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from pathlib import Path
 
 from hydra.utils import get_class
-from omegaconf import DictConfig
+from omegaconf import DictConfig, open_dict
 
 from intphys.shared.stages import STAGE_CHOICES
 
@@ -329,6 +330,19 @@ def fast_actions_settings(cfg: DictConfig) -> list[str]:
     return [[name for name, s in cfg.scenario.settings.items() if s.split == "interpolate"][-1]]
 
 
+def fast_actions_config(cfg: DictConfig) -> DictConfig:
+    """The config of the fast_actions stiff case's dataset: the run's, with every action
+    twice as fast and one trajectory of each ``fast_actions_settings`` setting (its own
+    cache key). The generate stage makes it beside the run's dataset; the evaluation
+    makes it itself if it is missing."""
+    fast = copy.deepcopy(cfg)   # a shallow DictConfig copy would share (and change) cfg.generate
+    with open_dict(fast):
+        fast.generate.speed_factor = float(cfg.generate.speed_factor) * 2
+        fast.scale.trajectories_per_setting = 1
+        fast.scenario.settings = {k: cfg.scenario.settings[k] for k in fast_actions_settings(cfg)}
+    return fast
+
+
 def dynamics_epochs(d: DictConfig, sc: DictConfig) -> int:
     """The epochs dynamics trains for (see ``validate_epochs``)."""
     return int(sc.dynamics_epochs if d.epochs is None else d.epochs)
@@ -346,6 +360,9 @@ def settle_frames(cfg: DictConfig) -> int:
 
 def validate_generate(g: DictConfig) -> None:
     _one_of(g, "engine", ENGINES)
+    workers = g.get("workers", "auto")
+    _require(workers == "auto" or (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1),
+             "generate.workers", workers, "auto or a positive integer")
     _bool(g, "strict")
     _positive_int(g, "settle_frames", minimum=0)
     _positive_int(g, "max_retries", minimum=0)

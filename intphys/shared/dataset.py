@@ -18,7 +18,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from intphys.shared.episode import GENERATOR_VERSION, CorruptEpisodeError
 from intphys.shared.keys import config_key
@@ -36,6 +36,8 @@ class MissingStageOutput(FileNotFoundError):
 # class built the data, and the path moved once without changing a byte of it.
 MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities", "dynamics_epochs", "scene",
                             "gt_particles", "fps_ratio_factor")
+# ``generate`` entries that say how to run the generation, not what it makes.
+GENERATE_RUN_ONLY_KEYS = ("workers",)
 
 
 def generation_key(cfg: DictConfig) -> str:
@@ -44,7 +46,9 @@ def generation_key(cfg: DictConfig) -> str:
     scene = {k: v for k, v in cfg.scenario.items() if k not in MODEL_ONLY_SCENARIO_KEYS}
     gen_scale = {k: s[k] for k in ("trajectories_per_setting", "frames", "views", "resolution",
                                     "particle_count_factor", "substep_factor", "shape_points")}
-    return config_key(scene, gen_scale, cfg.generate, cfg.data_seed, GENERATOR_VERSION)
+    generate = {k: v for k, v in OmegaConf.to_container(cfg.generate, resolve=True).items()
+                if k not in GENERATE_RUN_ONLY_KEYS}
+    return config_key(scene, gen_scale, generate, cfg.data_seed, GENERATOR_VERSION)
 
 
 def dataset_root(cfg: DictConfig) -> Path:

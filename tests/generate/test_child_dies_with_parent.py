@@ -61,9 +61,9 @@ def test_spawned_child_is_killed_with_its_parent(tmp_path):
 def test_generation_child_asks_to_die_with_its_parent():
     import inspect
 
-    from intphys.generate import stage
+    from intphys.generate import pool
 
-    assert "die_with_parent(parent_pid)" in inspect.getsource(stage._child)
+    assert "die_with_parent(parent_pid)" in inspect.getsource(pool._worker)
 
 
 def spawned_children_of(pid: int) -> list[int]:

@@ -65,6 +65,26 @@ def test_tiny_dataset_of_every_scene(datasets, scenario):
 
 
 @pytest.mark.slow
+def test_two_workers_make_the_dataset_one_process_made(datasets, tmp_path):
+    """The generate stage's worker processes (``intphys.generate.pool``, 2 here) store the
+    episodes the module's single in-process generation stored, to the bit: each setting
+    runs on a fresh engine, whatever ran before it in the process."""
+    from intphys.generate.pool import generate_in_workers
+
+    cfg = compose_cfg(["scenario=fluid_pour"], tmp_path)
+    summary = generate_in_workers([cfg], workers=2)[0]
+    assert summary["workers"] == 2
+    reference = DatasetIndex.from_config(datasets["fluid_pour"][0])
+    made = DatasetIndex.from_config(cfg)
+    assert made.meta["splits"] == reference.meta["splits"]
+    for split in ("train", "val", "test", "extrapolate"):
+        for a, b in zip(reference.episode_paths(split), made.episode_paths(split), strict=True):
+            ea, eb = read_episode(a), read_episode(b)
+            np.testing.assert_array_equal(ea.positions, eb.positions, err_msg=a.name)
+            np.testing.assert_array_equal(ea.images, eb.images, err_msg=a.name)
+
+
+@pytest.mark.slow
 def test_same_seed_same_arrays():
     """Two fresh builds of a setting give bit-identical episodes for the same seed, on one
     Quadrants CPU thread (the default, ``engine.DEFAULT_SIM_THREADS``).
