@@ -87,12 +87,11 @@ def _worker(containers: list[dict], share: list[tuple[int, str]], queue, parent_
 
     try:
         cfgs = [OmegaConf.create(c) for c in containers]
-        results = []
         for d, setting in share:
             outcomes, meta = generate_settings(cfgs[d], [setting],
                                                on_episode=lambda name, d=d: queue.put(("episode", worker, d, name)))
-            results.append((d, outcomes, meta))
-        queue.put(("done", worker, results))
+            queue.put(("setting", worker, d, outcomes, meta))
+        queue.put(("done", worker))
     except BaseException as e:  # noqa: BLE001 - re-raised in the parent
         queue.put(("error", worker, f"{type(e).__name__}: {e}"))
 
@@ -135,11 +134,12 @@ def generate_in_workers(cfgs: list[DictConfig], workers="auto", labels: list[str
             kind, w = msg[0], msg[1]
             if kind == "episode":
                 bar.update()
+            elif kind == "setting":
+                d = msg[2]
+                outcomes[d] += msg[3]
+                metas[d].update(msg[4])
+                done_at[d] = time.perf_counter() - t_start   # the dataset's time: until its last setting
             elif kind == "done":
-                for d, outs, meta in msg[2]:
-                    outcomes[d] += outs
-                    metas[d].update(meta)
-                    done_at[d] = time.perf_counter() - t_start
                 pending.discard(w)
             else:
                 raise RuntimeError(f"data generation failed: {msg[2]}")
