@@ -14,7 +14,6 @@ done; finished episodes survive an interruption as before (``episodes.py``).
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 import queue as queue_lib
 import time
@@ -23,7 +22,7 @@ from dataclasses import dataclass
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from intphys.shared.runtime import die_with_parent
+from intphys.shared.runtime import die_with_parent, spawn_context
 
 
 @dataclass(frozen=True)
@@ -106,7 +105,7 @@ def generate_in_workers(cfgs: list[DictConfig], workers="auto", labels: list[str
     jobs = setting_jobs(cfgs)
     shares = deal(jobs, resolve_workers(workers, len(jobs)))
     containers = [OmegaConf.to_container(c, resolve=True) for c in cfgs]
-    ctx = mp.get_context("spawn")
+    ctx = spawn_context()
     queue = ctx.Queue()
     procs = [ctx.Process(target=_worker, args=(containers, [(j.dataset, j.setting) for j in share], queue,
                                                os.getpid(), w), daemon=True)

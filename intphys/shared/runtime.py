@@ -74,6 +74,22 @@ def die_with_parent(parent_pid: int | None = None) -> bool:
     return ok
 
 
+STANDARD_START_METHODS = ("spawn", "fork", "forkserver")
+
+
+def spawn_context():
+    """A ``multiprocessing`` "spawn" context whose children can start anywhere. A spawned
+    child re-applies its parent's *default* start method before it runs; inside a
+    joblib/loky worker (``hydra/launcher=local``) that default is loky's own, which a fresh
+    interpreter does not know ("cannot find context for 'loky'"), so it is reset to
+    "spawn" first."""
+    import multiprocessing as mp
+
+    if mp.get_start_method(allow_none=True) not in (None, *STANDARD_START_METHODS):
+        mp.set_start_method("spawn", force=True)
+    return mp.get_context("spawn")
+
+
 class _DropAdverts(logging.Filter):
     """Drops Lightning's advertising tips (they say nothing about this run)."""
 
