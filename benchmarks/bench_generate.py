@@ -29,7 +29,11 @@ SCENES = scenario_names()   # every conf/scenario/*.yaml
 
 
 def bench(scenario: str, scale: str, setting: str, episodes: int, engine: str = "genesis") -> dict:
-    tmp = Path(tempfile.mkdtemp())
+    with tempfile.TemporaryDirectory(prefix="bench_generate_") as tmp:   # the episodes are removed
+        return _bench(scenario, scale, setting, episodes, engine, Path(tmp))
+
+
+def _bench(scenario: str, scale: str, setting: str, episodes: int, engine: str, tmp: Path) -> dict:
     cfg = compose_config([f"scenario={scenario}", f"scale={scale}", f"generate.engine={engine}"], tmp)
     sc, sc_scale = cfg.scenario, cfg.scale
     scene = make_scene(sc)

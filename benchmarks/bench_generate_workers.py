@@ -45,14 +45,16 @@ def same_episodes(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> bool:
 
 
 def time_generation(scene: str, scale: str, workers: int, overrides: list[str]) -> tuple[float, dict, int]:
-    """One generation from an empty cache: wall seconds, positions, episodes stored."""
-    cfg = compose_config([f"scenario={scene}", f"scale={scale}", f"generate.workers={workers}", *overrides],
-                         Path(tempfile.mkdtemp()))
-    cfgs = datasets_of_run(cfg)
-    t0 = time.perf_counter()
-    generate_in_workers(cfgs, workers)
-    wall = time.perf_counter() - t0
-    pos = positions_of(cfgs)
+    """One generation into an empty cache (removed afterwards): wall seconds, positions,
+    episodes stored."""
+    with tempfile.TemporaryDirectory(prefix="bench_generate_workers_") as cache:
+        cfg = compose_config([f"scenario={scene}", f"scale={scale}", f"generate.workers={workers}", *overrides],
+                             Path(cache))
+        cfgs = datasets_of_run(cfg)
+        t0 = time.perf_counter()
+        generate_in_workers(cfgs, workers)
+        wall = time.perf_counter() - t0
+        pos = positions_of(cfgs)
     return wall, pos, len(pos)
 
 

@@ -129,8 +129,9 @@ def main(argv=None) -> None:
     if args.quick:
         args.scales, args.scenarios, args.repeats, args.frames = ["tiny"], ["granular_push"], 1, 1
     torch.set_num_threads(args.threads)
-    root = Path(args.root) if args.root else Path(tempfile.mkdtemp(prefix="bench_points_"))
-    results = [bench(s, sc, root, args.frames, args.repeats) for s in args.scales for sc in args.scenarios]
+    with tempfile.TemporaryDirectory(prefix="bench_points_") as scratch:   # removed at the end
+        root = Path(args.root) if args.root else Path(scratch)
+        results = [bench(s, sc, root, args.frames, args.repeats) for s in args.scales for sc in args.scenarios]
     print(f"\nthreads {torch.get_num_threads()}, load average {os.getloadavg()[0]:.2f}, "
           f"median of {args.repeats} runs x {args.frames} frames\n")
     print("| scale | scene | grid | images | field | encoder s | naive s/frame | carved s/frame | naive/carved "

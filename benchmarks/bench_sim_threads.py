@@ -70,23 +70,24 @@ def main(argv=None) -> None:
         args.scale, args.scenes, args.frames, args.threads, args.repeats = "tiny", ["granular_push"], 3, [1], 2
     if args.repeats < 2:
         ap.error("--repeats must be at least 2: the spread between repeats is half of the table")
-    tmp = Path(tempfile.mkdtemp())
-    rows = []
-    for scenario in args.scenes:
-        base = None
-        for threads in args.threads:
-            times, clouds = [], []
-            for r in range(args.repeats):
-                out = tmp / f"{scenario}_{threads}_{r}.npy"
-                res = run_child(scenario, args.scale, args.setting, args.frames, threads, out)
-                times.append(res["sim_s"])
-                clouds.append(np.load(out))
-                print(f"{scenario}, {threads} thread(s), repeat {r + 1}: {res['sim_s']:.1f} s", flush=True)
-            med = statistics.median(times)
-            base = med if base is None else base
-            spread = max(float(np.abs(c - clouds[0]).max()) for c in clouds[1:])
-            last = np.linalg.norm(clouds[1][-1] - clouds[0][-1], axis=-1)
-            rows.append((scenario, res["particles"], threads, med, med / base, spread, float(np.median(last))))
+    with tempfile.TemporaryDirectory(prefix="bench_sim_threads_") as scratch:   # the saved clouds are removed
+        tmp = Path(scratch)
+        rows = []
+        for scenario in args.scenes:
+            base = None
+            for threads in args.threads:
+                times, clouds = [], []
+                for r in range(args.repeats):
+                    out = tmp / f"{scenario}_{threads}_{r}.npy"
+                    res = run_child(scenario, args.scale, args.setting, args.frames, threads, out)
+                    times.append(res["sim_s"])
+                    clouds.append(np.load(out))
+                    print(f"{scenario}, {threads} thread(s), repeat {r + 1}: {res['sim_s']:.1f} s", flush=True)
+                med = statistics.median(times)
+                base = med if base is None else base
+                spread = max(float(np.abs(c - clouds[0]).max()) for c in clouds[1:])
+                last = np.linalg.norm(clouds[1][-1] - clouds[0][-1], axis=-1)
+                rows.append((scenario, res["particles"], threads, med, med / base, spread, float(np.median(last))))
     print(f"\n{args.scale} scale, setting {args.setting}, {args.frames} frames, median of {args.repeats} runs, "
           f"{os.cpu_count()} CPUs")
     head = ("scene", "particles", "threads", "sim s", f"ratio vs {args.threads[0]}", "max diff between repeats (m)",
