@@ -1,11 +1,13 @@
-"""Generate datasets in spawned worker processes, one engine per process.
+"""Generate datasets in spawned worker processes, a fresh engine for every setting.
 
 Genesis runs in a child process anyway (its runtime and torch training do not share a
 process safely: ``intphys.generate.stage``). Here the settings of one or more datasets
 are the units of work: each goes, whole, to one of ``generate.workers`` children, which
 builds a fresh engine for it and simulates its trajectories in order. An episode is
-therefore the same whether one worker or several made the dataset (checked bit for bit
-by ``tests/generate/test_pool.py``). The settings are dealt out longest first (estimated
+therefore the same whether one worker or several made the dataset (checked bit for bit:
+Genesis in ``tests/generate/test_genesis.py``, the analytic engine in
+``tests/generate/test_pool.py``). Each worker simulates on one thread
+(``engine.DEFAULT_SIM_THREADS``), so ``workers`` is also the cores it uses. The settings are dealt out longest first (estimated
 cost: trajectories x particles x substeps) to whichever worker has the least work, so
 two workers take about half the time of one on a machine with two free cores. The
 parent draws one progress bar and writes each ``dataset.json`` once all its settings are
