@@ -9,9 +9,11 @@ defaults:
   - callbacks: default
   - ablation: none
   - baseline: none
+  - _self_
+  # After _self_: an experiment or debug file overrides this file's values too (its
+  # hydra.sweep.dir, an eval setting), not only the groups'.
   - experiment: null
   - debug: null
-  - _self_
 
 # generate | perception | points | dynamics | evaluate | all
 stage: all

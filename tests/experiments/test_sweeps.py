@@ -33,6 +33,21 @@ def test_every_experiment_file_has_a_two_job_cut():
     assert set(TWO_JOBS) == {p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")}
 
 
+@pytest.mark.parametrize("experiment", sorted(TWO_JOBS))
+def test_an_experiment_file_overrides_the_main_config(experiment):
+    """Its sweep folder is multirun/<experiment>/ (the README's collect commands), not the
+    main config's multirun/<scene>/, and its own settings win over config.yaml's."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[f"experiment={experiment}"], return_hydra_config=True)
+    assert cfg.hydra.sweep.dir.startswith(f"multirun/{experiment}/"), cfg.hydra.sweep.dir
+    if experiment == "tradeoff":
+        assert list(cfg.eval.stiff_cases) == []     # the sweep times the rollouts, not the stiff cases
+
+
 @pytest.fixture(scope="module")
 def sweep_cache(tmp_path_factory) -> Path:
     """One data cache for the sweeps of this module (their jobs reuse each other's data)."""
