@@ -20,7 +20,10 @@ ROOT = Path(__file__).resolve().parents[2]
 def generate(cache: Path, run_dir: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, str(ROOT / "run.py"), "stage=generate", "scale=tiny",
                              "scenario=granular_push", f"paths.cache_dir={cache}", f"hydra.run.dir={run_dir}",
-                             "logger=none"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                             # only the run's own dataset (not the fast-action stiff case's): 10 episodes,
+                             # made by the stage's worker processes (2 on a 2-core machine)
+                             "logger=none", "eval.stiff_cases=[]"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 @pytest.mark.slow
