@@ -33,10 +33,17 @@ import yaml  # noqa: E402
 from experiments.results_table import SPLIT_ORDER  # noqa: E402
 from experiments.results_table import rows as run_rows  # noqa: E402
 from intphys.evaluate.plots import error_vs_runtime  # noqa: E402
+from intphys.shared.dataset import GENERATE_RUN_ONLY_KEYS  # noqa: E402
+from intphys.shared.paths import KEYS_NOT_HASHED  # noqa: E402
 
 # Overrides that name what a row already shows (its scene and method), the sweep itself, or
 # what is averaged (the seed).
 NOT_A_SETTING = ("seed", "scenario", "baseline", "experiment")
+# Overrides that change how fast a job runs or where it writes, not what it computes
+# (they enter no cache key): jobs that differ only in them are the same setting.
+RUN_ONLY = ({f"dynamics.{k}" for k in KEYS_NOT_HASHED} | {f"generate.{k}" for k in GENERATE_RUN_ONLY_KEYS}
+            | {"logger"})
+RUN_ONLY_PREFIXES = ("paths.", "hydra.")
 
 
 def _job_order(metrics_path: Path):
@@ -59,7 +66,9 @@ def load_jobs(root: Path) -> list[dict]:
 
 def setting_label(overrides: dict) -> str:
     """What a job sets besides its scene, method and seed: ``ablation=no_spacing`` ('default')."""
-    return " ".join(f"{k}={v}" for k, v in sorted(overrides.items()) if k not in NOT_A_SETTING) or "default"
+    return " ".join(f"{k}={v}" for k, v in sorted(overrides.items())
+                    if k not in NOT_A_SETTING and k not in RUN_ONLY and not k.startswith(RUN_ONLY_PREFIXES)) \
+        or "default"
 
 
 def job_rows(jobs: list[dict]) -> list[dict]:

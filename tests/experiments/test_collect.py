@@ -73,6 +73,9 @@ def test_the_table_csv_and_plots_are_written(tmp_path, capsys):
 
 def test_a_setting_names_what_the_jobs_set_besides_scene_method_and_seed():
     assert setting_label({"scenario": "a", "seed": "2", "baseline": "gns", "experiment": "paper_table"}) == "default"
+    # What only sets speed or places (in no cache key) is not a setting either.
+    assert setting_label({"seed": "0", "dynamics.num_threads": "1", "generate.workers": "4",
+                          "paths.cache_dir": "/scratch"}) == "default"
     assert setting_label({"ablation": "no_spacing", "seed": "1", "dynamics.network.steps": "3"}) == \
         "ablation=no_spacing dynamics.network.steps=3"
 
