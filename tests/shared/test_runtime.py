@@ -55,7 +55,9 @@ def test_spawned_children_start_inside_a_loky_like_worker(tmp_path):
 
     script = tmp_path / "parent.py"
     script.write_text(LOKY_LIKE_PARENT)
-    plain = subprocess.run([sys.executable, str(script), "plain"], capture_output=True, text=True, timeout=120)
+    plain = subprocess.run([sys.executable, str(script), "plain"], check=False, capture_output=True, text=True,
+                           timeout=120)
     assert "exit 1" in plain.stdout and "cannot find context for 'loky_like'" in plain.stderr
-    fixed = subprocess.run([sys.executable, str(script), "fixed"], capture_output=True, text=True, timeout=120)
+    fixed = subprocess.run([sys.executable, str(script), "fixed"], check=False, capture_output=True, text=True,
+                           timeout=120)
     assert fixed.stdout.strip() == "exit 0 started", fixed.stderr[-2000:]
