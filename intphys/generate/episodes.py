@@ -134,6 +134,14 @@ def generate_dataset(cfg: DictConfig) -> dict:
     return summary
 
 
+def setting_stored(cfg: DictConfig, setting: str) -> bool:
+    """Whether every trajectory of ``setting`` is on disk (``generate_settings`` would then
+    only check the files and build no engine)."""
+    ep_dir = dataset_root(cfg) / "episodes"
+    return all((ep_dir / f"{episode_name(setting, i)}.h5").exists()
+               for i in range(int(cfg.scale.trajectories_per_setting)))
+
+
 def generate_settings(cfg: DictConfig, settings: list[str],
                       on_episode=None) -> tuple[list[EpisodeOutcome], dict[str, dict]]:
     """Simulate, check, render and store every episode of ``settings`` (names of

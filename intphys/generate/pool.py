@@ -11,7 +11,8 @@ Genesis in ``tests/generate/test_genesis.py``, the analytic engine in
 cost: trajectories x particles x substeps) to whichever worker has the least work, so
 two workers take about half the time of one on a machine with two free cores. The
 parent draws one progress bar and writes each ``dataset.json`` once all its settings are
-done; finished episodes survive an interruption as before (``episodes.py``).
+done; finished episodes survive an interruption as before (``episodes.py``). Settings
+whose episodes are all stored are checked in the parent, without an engine or a worker.
 """
 
 from __future__ import annotations
@@ -101,11 +102,15 @@ def generate_in_workers(cfgs: list[DictConfig], workers="auto", labels: list[str
     """Generate (or finish) every dataset of ``cfgs`` with up to ``workers`` spawned
     processes; returns one summary per dataset (as ``episodes.generate_dataset``).
     ``labels`` name the datasets on the progress bar (default: scene/scale)."""
-    from intphys.generate.episodes import finish_dataset, print_summary
+    from intphys.generate.episodes import finish_dataset, generate_settings, print_summary, setting_stored
 
     t_start = time.perf_counter()
     jobs = setting_jobs(cfgs)
-    shares = deal(jobs, resolve_workers(workers, len(jobs)))
+    # A setting whose episodes are all stored needs no engine: it is checked here, so a
+    # re-run over a finished dataset (every job of a multirun) starts no process.
+    stored = [j for j in jobs if setting_stored(cfgs[j.dataset], j.setting)]
+    todo = [j for j in jobs if j not in stored]
+    shares = deal(todo, resolve_workers(workers, len(todo))) if todo else []
     containers = [OmegaConf.to_container(c, resolve=True) for c in cfgs]
     ctx = spawn_context()
     queue = ctx.Queue()
@@ -116,13 +121,17 @@ def generate_in_workers(cfgs: list[DictConfig], workers="auto", labels: list[str
         p.start()
     total = sum(int(cfgs[j.dataset].scale.trajectories_per_setting) for j in jobs)
     names = " + ".join(labels or [f"{c.scenario.name}/{c.scale.name}" for c in cfgs])
-    bar = tqdm(total=total, desc=f"generate {names} ({len(procs)} worker{'s' * (len(procs) > 1)})",
-               unit="episode")
+    workers_note = f" ({len(procs)} worker{'s' * (len(procs) > 1)})" if procs else " (all stored)"
+    bar = tqdm(total=total, desc=f"generate {names}{workers_note}", unit="episode")
     outcomes = {d: [] for d in range(len(cfgs))}
     metas = {d: {} for d in range(len(cfgs))}
     done_at = {d: None for d in range(len(cfgs))}
     pending = set(range(len(procs)))
     try:
+        for j in stored:   # inside the try: a corrupt stored file stops the workers too
+            outs, meta = generate_settings(cfgs[j.dataset], [j.setting], on_episode=lambda _name: bar.update())
+            outcomes[j.dataset] += outs
+            metas[j.dataset].update(meta)
         while pending:
             try:
                 msg = queue.get(timeout=2.0)

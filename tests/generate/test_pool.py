@@ -77,9 +77,10 @@ def test_two_workers_make_the_datasets_one_process_makes(tmp_path):
         for name in eps_a:
             for x, y in zip(eps_a[name], eps_b[name]):
                 np.testing.assert_array_equal(x, y, err_msg=name)
-    # A second run reuses every episode.
+    # A second run reuses every episode, and checks them without starting a worker.
     again = generate_in_workers(datasets_of_run(parallel), workers=2)
-    assert again[0]["skipped"] == 10 and again[0]["generated"] == 0
+    assert again[0]["skipped"] == 10 and again[0]["generated"] == 0 and again[0]["workers"] == 0
+    assert meta_b == DatasetIndex.load(dataset_root(b)).meta     # dataset.json rewritten the same
 
 
 def test_a_failing_worker_stops_the_generation_and_names_the_file(tmp_path):
@@ -90,3 +91,15 @@ def test_a_failing_worker_stops_the_generation_and_names_the_file(tmp_path):
     with pytest.raises(RuntimeError, match="env2_0001.h5"):
         generate_in_workers([cfg], workers=2)
     assert not (dataset_root(cfg) / "dataset.json").exists()   # an unfinished dataset stays unfinished
+
+
+def test_a_corrupt_file_in_a_stored_setting_is_named(tmp_path):
+    """A setting whose files are all there is checked in this process: a corrupt one is
+    named there (CorruptEpisodeError, with the command to fix it)."""
+    from intphys.shared.episode import CorruptEpisodeError
+
+    cfg = compose_cfg(["scenario=granular_push", "generate.engine=analytic"], tmp_path)
+    generate_in_workers([cfg], workers=2)
+    (dataset_root(cfg) / "episodes" / "env3_0000.h5").write_bytes(b"truncated")
+    with pytest.raises(CorruptEpisodeError, match="env3_0000.h5"):
+        generate_in_workers([cfg], workers=2)
