@@ -8,6 +8,10 @@
 baseline:
   name: gt_particles
 dynamics:
+  # A per-sample latent in every node update (network.py), where the scene asks for it
+  # (scenario.gt_particles.global_context; GranularPush, whose pile slides as a whole).
+  network:
+    global_context: ${oc.select:scenario.gt_particles.global_context,false}
   module:
     observed_history: true
     # 1 mm per model step: a tenth of the median particle speed (1 cm/frame) at 30 frames/s.

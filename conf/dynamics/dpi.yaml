@@ -21,6 +21,7 @@ network:
   steps: 2                    # L propagation steps (DPI-Net: 2)
   encoder_final_relu: true    # false: the encoders end linear (another architecture, network.py)
   layer_norm: false           # GNS-style LayerNorm on encodings, edge effects, node updates
+  global_context: false       # a per-sample latent fed to every node update: reach across the whole graph in one step (network.py)
 
 graph:
   delta_scale: 1.0            # x scenario.delta (the neighbour-threshold ablations)

@@ -42,9 +42,19 @@ settle_frames: 20
 # the pusher 4.5 mm a step against the simulator's 21, and its rollouts let it pass through
 # the pile (test motion ratio 0.21). Burn-in: 0.83, late Chamfer 0.78x copy-last's
 # instead of 1.05x (docs/dynamics.md, "The oracle on GranularPush").
+#
+# It also gets a per-sample context latent in every node update
+# (dynamics.network.global_context): the settled pile slides on the table as a whole
+# (93-100 % of a test episode's grains move more than 2 cm), and in one model step from rest
+# messages along 2.1 cm edges reached only the grains within 2 cm of the plate. With it
+# the validation motion ratio went 0.87 -> 0.99 and late Chamfer 0.0144 -> 0.0138 (last 10
+# epochs), the test push-displacement error 0.052 -> 0.010 m (docs/dynamics.md, "A context
+# latent"). The learned model keeps it off: there it did not help (validation 0.0199 ->
+# 0.0225).
 gt_particles:
   burn_in: true
   horizon: 3
+  global_context: true
 settings:
   env1: {split: interpolate, grains: 2197}
   env2: {split: interpolate, grains: 4032}

@@ -23,6 +23,18 @@ layers), another architecture than DPI-Net's, whose inference folds W_e into Q_e
 ``layer_norm=True`` normalises z_v, z_e, every edge effect m_e and every node update
 before its residual (as GNS does): with many propagation steps (GNS: 10) the residual
 sums otherwise grow step after step. It runs the reference forward in inference too.
+
+``global_context=True`` adds a per-graph latent (the global attribute of Battaglia et
+al.'s graph-network block). Every step, before the node update,
+
+    context       g_b = P_g([mean_{decoded v in b} h_v, mean_{other v in b} h_v])   1 linear layer + ReLU
+    node update   h_v = P_v([z_v, h_v, sum_{e -> v} m_e, g_{b(v)}]) + h_v
+
+with b(v) the graph (sample) of node v, "decoded" the nodes 0..n_out-1 and "other" the
+context-only nodes after them (an empty mean is 0). Messages along edges travel one edge
+per step; the context reaches every node of the graph in one, so a push felt at one end of
+a pile can move its far end within the same model step. It also runs the reference
+forward in inference.
 """
 
 from __future__ import annotations
@@ -73,13 +85,16 @@ class EncodePropagateDecode(nn.Module):
         encoder_layers: linear layers in Q_v and Q_e (paper: 3).
         encoder_final_relu: False ends the encoders linear (another architecture).
         layer_norm: LayerNorm on the encodings, edge effects and node updates (GNS style).
+        global_context: a per-graph latent fed to every node update (module docstring);
+            ``forward`` then needs ``batch`` and ``n_graphs``.
 
     ``matmul_dtype`` (runtime attribute, not saved; default float32) is the dtype of the
     inference kernels' matrix products (``torch.bfloat16``: the CPU's AMX / AVX-512 BF16).
     """
 
     def __init__(self, node_in: int, edge_in: int, out: int, hidden: int = 150, steps: int = 2,
-                 encoder_layers: int = 3, encoder_final_relu: bool = True, layer_norm: bool = False):
+                 encoder_layers: int = 3, encoder_final_relu: bool = True, layer_norm: bool = False,
+                 global_context: bool = False):
         super().__init__()
         if steps < 1:
             raise ValueError(f"steps={steps}; allowed: an integer >= 1")
@@ -87,8 +102,11 @@ class EncodePropagateDecode(nn.Module):
         self.encoder_final_relu = encoder_final_relu
         self.node_encoder = mlp(node_in, hidden, hidden, encoder_layers, final_relu=encoder_final_relu)  # Q_v
         self.edge_encoder = mlp(edge_in, hidden, hidden, encoder_layers, final_relu=encoder_final_relu)  # Q_e
+        self.global_context = bool(global_context)
         self.edge_propagator = Propagator(3, hidden)                                                      # P_e
-        self.node_propagator = Propagator(3, hidden)                                                      # P_v
+        self.node_propagator = Propagator(4 if self.global_context else 3, hidden)                        # P_v
+        if self.global_context:
+            self.context_propagator = Propagator(2, hidden)                                               # P_g
         self.decoder = mlp(hidden, hidden, out, 2, final_relu=False)
         self.layer_norm = bool(layer_norm)
         # One norm per place, shared across steps like the propagators; Identity (no
@@ -98,11 +116,23 @@ class EncodePropagateDecode(nn.Module):
         self.matmul_dtype = torch.float32
         self.kernels = Kernels()
 
+    @property
+    def runs_inference_kernels(self) -> bool:
+        """Whether inference runs ``kernels.py`` (and so ``matmul_dtype``): not with LayerNorm
+        or the global context, which run the reference forward in float32 throughout."""
+        return not self.layer_norm and not self.global_context
+
     def forward(self, x_v: torch.Tensor, x_e: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
-                n_out: int | None = None) -> torch.Tensor:
-        """x_v (V, F_v), x_e (E, F_e), recv/send (E,) node indices -> (n_out, O) for nodes 0..n_out-1."""
+                n_out: int | None = None, batch: torch.Tensor | None = None,
+                n_graphs: int | None = None) -> torch.Tensor:
+        """x_v (V, F_v), x_e (E, F_e), recv/send (E,) node indices -> (n_out, O) for nodes 0..n_out-1.
+
+        batch (V,) graph index of every node and n_graphs (B) are needed with
+        ``global_context`` (and ignored without it)."""
         n_out = len(x_v) if n_out is None else n_out
-        if not torch.is_grad_enabled() and not self.layer_norm:
+        if self.global_context and (batch is None or n_graphs is None):
+            raise ValueError("global_context=True needs the nodes' graph index: pass batch (V,) and n_graphs")
+        if not torch.is_grad_enabled() and self.runs_inference_kernels:
             return self.kernels.infer(self, x_v, x_e, recv, send, n_out)
         P_e, P_v = self.edge_propagator, self.node_propagator
         norm = self.norms
@@ -113,5 +143,24 @@ class EncodePropagateDecode(nn.Module):
         for _ in range(self.steps):
             m = norm["effect"](torch.relu(edge_term + P_e.part(1, h)[recv] + P_e.part(2, h)[send]))    # P_e
             agg = h.new_zeros(h.shape).index_add(0, recv, m)                                          # sum_{e -> v}
-            h = norm["node_update"](torch.relu(node_term + P_v.part(1, h) + P_v.part(2, agg))) + h          # P_v, residual
+            update = node_term + P_v.part(1, h) + P_v.part(2, agg)
+            if self.global_context:
+                update = update + P_v.part(3, self._context(h, batch, n_graphs, n_out))[batch]          # g_{b(v)}
+            h = norm["node_update"](torch.relu(update)) + h                                           # P_v, residual
         return self.decoder(h[:n_out])
+
+    def _context(self, h: torch.Tensor, batch: torch.Tensor, n_graphs: int, n_out: int) -> torch.Tensor:
+        """Per-graph context g (n_graphs, H) from the node states h (V, H): the means of the
+        decoded nodes and of the others, through P_g."""
+        decoded = torch.zeros(len(h), dtype=torch.bool, device=h.device)
+        decoded[:n_out] = True
+        means = [segment_mean(h[mask], batch[mask], n_graphs) for mask in (decoded, ~decoded)]
+        P_g = self.context_propagator
+        return torch.relu(P_g.part(0, means[0]) + P_g.part(1, means[1]) + P_g.linear.bias)
+
+
+def segment_mean(x: torch.Tensor, index: torch.Tensor, n: int) -> torch.Tensor:
+    """Mean of the rows of x (R, H) per segment index (R,) in 0..n-1 -> (n, H); 0 where empty."""
+    total = x.new_zeros(n, x.shape[1]).index_add(0, index, x)
+    count = x.new_zeros(n).index_add(0, index, x.new_ones(len(index)))
+    return total / count.clamp(min=1.0)[:, None]

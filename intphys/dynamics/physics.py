@@ -249,7 +249,8 @@ class ParticleSimulator(nn.Module):
         pos_all = torch.cat([state.pos, window[self._pose_index]])
         x_v = self.node_features(torch.cat([state.hist, shape_hist]), types)
         x_e = self.edge_features(pos_all, types, graph.recv, send)
-        out = self.network(x_v, x_e, graph.recv, send, n_out=N)
+        node_batch = torch.cat([state.batch, shape_batch[used]])
+        out = self.network(x_v, x_e, graph.recv, send, n_out=N, batch=node_batch, n_graphs=n_samples)
         acc = (out.clamp(-self.feature_clip, self.feature_clip) + self.gravity) * self.acc_scale
         vel = state.hist[:, -1].clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
         disp = vel + acc

@@ -32,8 +32,16 @@ def bf16_rollouts_on(ev: DictConfig, native: bool = NATIVE_BF16) -> bool:
     return native if ev.bf16_rollouts == "auto" else bool(ev.bf16_rollouts)
 
 
-def active_methods(ev: DictConfig, native_bf16: bool = NATIVE_BF16) -> dict:
+def runs_bf16(model) -> bool:
+    """Whether ``model``'s rollouts can multiply in bfloat16: the inference kernels can, the
+    reference forward (LayerNorm, global context) runs float32 whatever is asked. A
+    stand-in without a graph network (tests) counts as able."""
+    return bool(getattr(getattr(model, "network", None), "runs_inference_kernels", True))
+
+
+def active_methods(ev: DictConfig, native_bf16: bool = NATIVE_BF16, model=None) -> dict:
     """The rollout methods this evaluation runs: learned (float32), copy-last, and the
-    learned model with bfloat16 matrix products where ``bf16_rollouts_on``."""
-    bf16 = bf16_rollouts_on(ev, native_bf16)
+    learned model with bfloat16 matrix products where ``bf16_rollouts_on`` and the model
+    runs them (``runs_bf16``; otherwise the row would repeat learned's)."""
+    bf16 = bf16_rollouts_on(ev, native_bf16) and runs_bf16(model)
     return {m: fn for m, fn in METHODS.items() if m != "learned_bf16" or bf16}

@@ -18,6 +18,13 @@ Glossary: H scored steps, N predicted points, P simulator particles, T frames. S
 - The perception floor: the same density-matched Chamfer of the inferred cloud of frame
   k + 1 against the simulator's particles at that frame, over the rollout's steps.
 
+- ``particle_error`` (only where the prediction has correspondence: the
+  ground-truth-particle baselines start from a subset of the simulator's particles and
+  keep their order): mean over points of |x_pred(k) - x_sim(k + 1)| for the same
+  particle, per step; ``mean`` over all steps, ``late`` over the last third, ``last`` at
+  each rollout's last step, means over episodes. What the Chamfer cannot see: a sheet
+  of grains slid in the wrong shape may still overlap the simulator's.
+
 A step where the prediction or the simulator has no (finite) points of a material is
 skipped and counted (``skipped_steps``), never averaged in as NaN.
 """
@@ -175,6 +182,30 @@ def summarise_motion(scores: list[dict[str, MaterialMotion]]) -> dict:
     out["chamfer_matched_mean"] = _mean_of(out["chamfer_matched"].values())
     out["late_chamfer_mean"] = _mean_of(out["late_chamfer"].values())
     return out
+
+
+def particle_error(pred: np.ndarray, truth: np.ndarray, subset: np.ndarray, steps: int) -> np.ndarray:
+    """Per step k = 0 .. steps - 1 the mean distance (m) of predicted point i to simulator
+    particle ``subset[i]`` at frame k + 1: pred (H, N, 3), truth (T, P, 3), subset (N,)
+    indices into the P particles -> (steps,). NaN at a step with a non-finite point."""
+    if pred.shape[1] != len(subset):
+        raise ValueError(f"the prediction has {pred.shape[1]} points for a subset of {len(subset)} particles")
+    if steps > min(len(pred), len(truth) - 1):
+        raise ValueError(f"{steps} steps need {steps} predicted and {steps + 1} simulator frames; "
+                         f"there are {len(pred)} and {len(truth)}")
+    d = np.linalg.norm(pred[:steps].astype(np.float64) - truth[1:steps + 1, subset], axis=-1)
+    return d.mean(axis=1)
+
+
+def summarise_particle_error(errors: list[np.ndarray]) -> dict:
+    """Split-level ``particle_error`` from per-episode per-step errors: mean over all
+    finite steps, over the late third, at the last step (means over episodes), and the
+    per-step mean (None past an episode's end)."""
+    series = [(e, np.isfinite(e)) for e in errors]
+    lasts = [float(e[-1]) for e in errors if len(e) and np.isfinite(e[-1])]
+    return {"mean": pooled_mean(series), "late": pooled_mean(series, late=True),
+            "last": float(np.mean(lasts)) if lasts else None, "per_step": per_step_mean(series),
+            "skipped_steps": skipped_steps(series)}
 
 
 def summarise_floor(floors: list[dict[str, Series]]) -> dict:

@@ -26,6 +26,9 @@ def _csv_rows(metrics: dict):
             for name, q in (v.get("quantities") or {}).items():
                 for key in QUANTITY_VALUES:
                     yield m, s, "all", f"{name}_{key}", q[key]
+            for key in ("mean", "late", "last"):
+                if v.get("particle_error"):
+                    yield m, s, "all", f"particle_error_{key}", v["particle_error"][key]
             yield m, s, "all", "time_per_step_s", v.get("time_per_step_s")
     for s, by in metrics["perception_chamfer"].items():
         for mat, val in by.items():
@@ -101,6 +104,20 @@ def _floor(metrics: dict) -> list[str]:
     return lines + [""]
 
 
+def _particle_error(metrics: dict) -> list[str]:
+    rows = [(m, s, v["particle_error"]) for m, by in metrics["methods"].items() for s, v in by.items()
+            if v.get("particle_error")]
+    if not rows:
+        return []
+    lines = ["## Per-particle error (with correspondence)", "",
+             "Each predicted point against the same simulator particle at the same frame (the start is a "
+             "subset of the simulator's particles and keeps its order), metres.", "",
+             "| method | split | all steps | late third | last step | skipped steps |", "|---|---|---|---|---|---|"]
+    for m, s, e in rows:
+        lines.append(f"| {m} | {s} | {_f(e['mean'])} | {_f(e['late'])} | {_f(e['last'])} | {e['skipped_steps']} |")
+    return lines + [""]
+
+
 def _quantities(metrics: dict) -> list[str]:
     if not metrics.get("quantities"):
         return []
@@ -164,7 +181,8 @@ def write_report(path: Path, metrics: dict, figures: dict) -> Path:
     lines = [f"# Evaluation: {metrics['scenario']} ({metrics['scale']} scale), model: {metrics.get('model', 'learned')}",
              "", f"Materials: {', '.join(metrics['materials'])}. Distances in metres; rollouts start from "
              f"{start} and are scored against the simulator's particles at every step.", "",
-             *_rollout_error(metrics), *_motion(metrics), *_floor(metrics), *_quantities(metrics),
+             *_rollout_error(metrics), *_motion(metrics), *_floor(metrics), *_particle_error(metrics),
+             *_quantities(metrics),
              *_perception(metrics), *_timings(metrics["timings"]), *_stability(metrics["stability"])]
     if metrics.get("rollouts_dir"):
         lines += ["## Saved rollouts", "", f"Every method's predicted clouds: `{metrics['rollouts_dir']}/<split>/"

@@ -36,8 +36,8 @@ from intphys.dynamics import inference
 from intphys.dynamics.kernels import NATIVE_BF16
 from intphys.dynamics.stage import frame_stride
 from intphys.evaluate.figures import VideoInput, log_tensorboard, make_figures, video_input
-from intphys.evaluate.methods import active_methods
-from intphys.evaluate.motion import above_floor, perception_floor, summarise_floor
+from intphys.evaluate.methods import active_methods, bf16_rollouts_on, runs_bf16
+from intphys.evaluate.motion import above_floor, particle_error, perception_floor, summarise_floor, summarise_particle_error
 from intphys.evaluate.quantities import Quantity, resolve
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollout_files import write_rollouts
@@ -141,6 +141,7 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
     ev = st.cfg.eval
     paths = st.index.episode_paths(split)[: ev.max_episodes or None]
     per_method = {m: [] for m in st.methods}
+    per_particle = {m: [] for m in st.methods}
     perc = {m: [] for m in sorted(set(st.free.values()))}
     floors = []
     out = SplitOutcome({}, {}, None)
@@ -159,6 +160,12 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
                     for m, fn in st.methods.items()}
         for m, r in rollouts.items():
             per_method[m].append(score_episode(r, ep, init_p, st.free, st.quantities))
+        if st.cfg.dynamics.data.source == "particles":     # the prediction keeps the particles' order
+            subset = _subset(st.cfg, ep, name)
+            for m, r in rollouts.items():
+                steps = min(r.steps, ep.n_frames - 1)
+                per_particle[m].append(particle_error(r.pred, ep.positions, subset, steps) if r.finite
+                                       else np.full(steps, np.nan))
         if ev.save_rollouts:
             write_rollouts(st.out_dir / "rollouts" / split / f"{name}.h5", name, split,
                            {m: (r.pred, r.pred_class) for m, r in rollouts.items()})
@@ -177,6 +184,9 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
         if split == "test" and len(out.stiff_inputs) < 2:
             out.stiff_inputs.append((name, ep, init_p, init_c, shapes, horizon))
     out.methods = {m: summarise_method(per_method[m], st.quantities) for m in st.methods}
+    for m, errors in per_particle.items():
+        if errors:
+            out.methods[m]["particle_error"] = summarise_particle_error(errors)
     out.perception = {k: float(np.mean(v)) for k, v in perc.items() if v}
     if floors:
         out.floor = summarise_floor(floors)
@@ -222,8 +232,11 @@ def run(cfg: DictConfig) -> dict:
     dyn = dynamics_summary(cfg, index)
     ev = cfg.eval
     model = inference.load_dynamics(dyn["checkpoint"])
-    methods = active_methods(ev)
-    if "learned_bf16" not in methods and ev.bf16_rollouts == "auto":
+    methods = active_methods(ev, model=model)
+    if not runs_bf16(model) and bf16_rollouts_on(ev):
+        log.info("learned_bf16 left out: this model (LayerNorm or global context) runs its rollouts "
+                 "in float32 only (intphys/dynamics/network.py)")
+    elif "learned_bf16" not in methods and ev.bf16_rollouts == "auto":
         log.info("learned_bf16 left out: this CPU has no native bfloat16 products "
                  "(eval.bf16_rollouts=true runs them emulated, slower than float32)")
     elif "learned_bf16" in methods and not NATIVE_BF16:

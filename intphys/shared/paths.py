@@ -81,8 +81,10 @@ def existing_points_dir(cfg: DictConfig) -> Path:
 # ---- dynamics -------------------------------------------------------------------------
 
 # Keys added to ``dynamics`` after models were cached: at these values they enter no key,
-# so the models trained before them stay valid; any other value makes a new key.
-KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None, "shape_pose": "current"}
+# so the models trained before them stay valid; any other value makes a new key. A dotted
+# name is a nested key (``network.global_context``: dynamics.network.global_context).
+KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None, "shape_pose": "current",
+                             "network.global_context": False}
 # Keys that set how fast a model trains, not which model: in no key.
 KEYS_NOT_HASHED = ("num_threads",)
 
@@ -100,8 +102,12 @@ def dynamics_key(cfg: DictConfig, source_key: str) -> str:
     points key, or the generation key for the simulator's particles) and the seed."""
     d = OmegaConf.to_container(cfg.dynamics, resolve=True)
     for name, neutral in KEYS_HASHED_ONLY_WHEN_SET.items():
-        if d.get(name, neutral) == neutral:
-            d.pop(name, None)
+        *parents, leaf = name.split(".")
+        node = d
+        for parent in parents:
+            node = node.get(parent) or {}
+        if node.get(leaf, neutral) == neutral:
+            node.pop(leaf, None)
     for name in KEYS_NOT_HASHED:
         d.pop(name, None)
     return config_key(d, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),

@@ -80,6 +80,12 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
         del without.dynamics["shape_pose"]
     assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
     assert stage.dynamics_key(make_cfg(["dynamics.shape_pose=next"]), "p") != stage.dynamics_key(base, "p")
+    with open_dict(without):     # a nested one
+        del without.dynamics.network["global_context"]
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
+    assert "global_context" in base.dynamics.network           # popped from a copy, not from the config
+    assert (stage.dynamics_key(make_cfg(["dynamics.network.global_context=true"]), "p")
+            != stage.dynamics_key(base, "p"))
     # The thread count changes the speed, not the model.
     assert stage.dynamics_key(make_cfg(["dynamics.num_threads=1"]), "p") == stage.dynamics_key(base, "p")
     # ... and any other value is another model.

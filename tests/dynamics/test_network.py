@@ -184,3 +184,62 @@ def test_layer_norm_variant_computes_its_equations_and_stays_bounded_over_many_s
         out = net(x_v, x_e, r, s)
     torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
     assert h.norm(dim=1).max() <= (1 + net.steps) * math.sqrt(24) * 1.01     # LayerNorm'd terms: norm sqrt(H) each
+
+
+def two_graph_batch(seed=0):
+    """Two graphs packed: nodes 0-9 decoded (0-4 graph 0, 5-9 graph 1), nodes 10-19
+    context-only (10-14 graph 0, 15-19 graph 1); edges only within a graph."""
+    g = torch.Generator().manual_seed(seed)
+    x_v, x_e = torch.randn(20, 7, generator=g), torch.randn(60, 5, generator=g)
+    batch = torch.tensor([0] * 5 + [1] * 5 + [0] * 5 + [1] * 5)
+    nodes = [torch.tensor([0, 1, 2, 3, 4, 10, 11, 12, 13, 14]), torch.tensor([5, 6, 7, 8, 9, 15, 16, 17, 18, 19])]
+    recv, send = [], []
+    for b in range(2):
+        recv.append(nodes[b][torch.randint(0, 5, (30,), generator=g)])        # decoded receivers
+        send.append(nodes[b][torch.randint(0, 10, (30,), generator=g)])
+    return x_v, x_e, torch.cat(recv), torch.cat(send), batch
+
+
+@pytest.mark.parametrize("grad", [True, False], ids=["training", "inference"])
+def test_global_context_computes_its_equations(grad):
+    """g_b = P_g([mean of decoded h in b, mean of other h in b]); the node update gets g_{b(v)}."""
+    torch.manual_seed(0)
+    net = EncodePropagateDecode(7, 5, 3, hidden=16, steps=3, global_context=True)
+    x_v, x_e, r, s, batch = two_graph_batch()
+    with torch.no_grad():
+        z_v, z_e = net.node_encoder(x_v), net.edge_encoder(x_e)
+        h = z_v
+        for _ in range(net.steps):
+            m = propagate(net.edge_propagator, z_e, h[r], h[s])
+            agg = torch.zeros_like(h).index_add(0, r, m)
+            g = torch.stack([propagate(net.context_propagator, h[:10][batch[:10] == b].mean(0),
+                                       h[10:][batch[10:] == b].mean(0)) for b in range(2)])
+            h = propagate(net.node_propagator, z_v, h, agg, g[batch]) + h
+        ref = net.decoder(h[:10])
+    with torch.set_grad_enabled(grad):
+        out = net(x_v, x_e, r, s, n_out=10, batch=batch, n_graphs=2)
+    torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_global_context_reaches_every_node_of_its_graph_in_one_step_and_no_other_graph():
+    """One propagation step, no edges at all: without the context a node's output depends on
+    its own features only; with it, on every node of its graph, and never on another graph's."""
+    torch.manual_seed(1)
+    net = EncodePropagateDecode(7, 5, 3, hidden=16, steps=1, global_context=True)
+    x_v, x_e, _, _, batch = two_graph_batch()
+    empty = torch.zeros(0, dtype=torch.long)
+    x_v.requires_grad_(True)
+    out = net(x_v, x_e[:0], empty, empty, n_out=10, batch=batch, n_graphs=2)
+    (grad,) = torch.autograd.grad(out[0].sum(), x_v)
+    touched = grad.abs().sum(1) > 0
+    assert touched[batch == 0].all()                 # node 0 felt all of graph 0 (decoded and context nodes)
+    assert not touched[batch == 1].any()             # and nothing of graph 1
+    with pytest.raises(ValueError, match="batch"):
+        net(x_v, x_e[:0], empty, empty, n_out=10)
+
+
+def test_global_context_off_keeps_the_parameters_of_older_checkpoints():
+    names = set(EncodePropagateDecode(7, 5, 3, hidden=16).state_dict())
+    assert not any("context" in n for n in names)
+    on = EncodePropagateDecode(7, 5, 3, hidden=16, global_context=True)
+    assert on.node_propagator.linear.in_features == 4 * 16

@@ -24,8 +24,9 @@ def scene(n=40, m=25, T=8, seed=0):
     return pts, torch.ones(n, dtype=torch.long), plate[None] + move
 
 
-def test_translation_equivariance():
-    sim = small_simulator(bounds=WIDE).eval()
+@pytest.mark.parametrize("network", [{}, {"global_context": True}], ids=["local", "global_context"])
+def test_translation_equivariance(network):
+    sim = small_simulator(bounds=WIDE, **network).eval()
     pts, cls, shapes = scene()
     pred = rollout(sim, pts, cls, [shapes], horizon=5)
     shift = torch.tensor([0.31, -0.27, 0.12])
@@ -34,8 +35,9 @@ def test_translation_equivariance():
     assert (pred - pts).abs().max() > 1e-4   # the test is not vacuous: points do move
 
 
-def test_permutation_invariance():
-    sim = small_simulator(bounds=WIDE).eval()
+@pytest.mark.parametrize("network", [{}, {"global_context": True}], ids=["local", "global_context"])
+def test_permutation_invariance(network):
+    sim = small_simulator(bounds=WIDE, **network).eval()
     pts, cls, shapes = scene()
     perm = torch.randperm(len(pts))
     pred = rollout(sim, pts, cls, [shapes], horizon=4)
@@ -53,8 +55,36 @@ def test_features_sized_from_the_scene(materials, types, rigid):
     assert sim.network.node_encoder[0].in_features == sim.node_in
 
 
-def test_gradients_reach_every_parameter_through_a_rollout():
-    sim = small_simulator(bounds=WIDE)
+def test_global_context_couples_the_points_of_a_sample_and_never_two_samples():
+    """Two samples packed in one batch: with the context, a point far from every other point
+    and shape (no edges) still moves with its sample, and the other sample's points change
+    nothing; without it, the isolated point only falls under its own velocity."""
+    pts, _, shapes = scene(n=20)
+    far = torch.tensor([[3.0, 3.0, 3.0]])                       # out of every radius
+    steps = torch.cat([shapes[:1]] * 2 + [shapes[:4]])           # n_s = 3 past frames + 3 steps
+    def run(sim, samples):
+        pos = torch.cat([p for p in samples])
+        batch = torch.cat([torch.full((len(p),), b) for b, p in enumerate(samples)])
+        state = sim.init_state(pos, torch.zeros(len(pos), dtype=torch.long), batch)
+        shape = torch.cat([steps] * len(samples), dim=1)
+        shape_batch = torch.arange(len(samples)).repeat_interleave(steps.shape[1])
+        with torch.no_grad():
+            return sim.rollout(state, shape, shape_batch, len(samples), horizon=3)[-1]
+    for context in (False, True):
+        sim = small_simulator(bounds=WIDE, global_context=context).eval()
+        alone = run(sim, [far, pts])[0]
+        crowd = run(sim, [torch.cat([far, pts]), pts])[0]          # the same point, now in a sample with pts
+        if context:
+            assert (alone - crowd).abs().max() > 1e-5              # its sample reached it without an edge
+        else:
+            torch.testing.assert_close(alone, crowd, rtol=0, atol=1e-6)
+        other = run(sim, [torch.cat([far, pts]), pts * 1.1])[0]    # change only the other sample
+        torch.testing.assert_close(other, crowd, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("network", [{}, {"global_context": True}], ids=["local", "global_context"])
+def test_gradients_reach_every_parameter_through_a_rollout(network):
+    sim = small_simulator(bounds=WIDE, **network)
     pts, _, shapes = scene(T=6)
     state = sim.init_state(pts, torch.zeros(len(pts), dtype=torch.long), torch.zeros(len(pts), dtype=torch.long))
     seq = shapes[:6]

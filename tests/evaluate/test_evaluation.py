@@ -2,6 +2,7 @@
 report, figures, the copy-last verdict and the run summary."""
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,7 +14,8 @@ from intphys.run_summary import pipeline_summary
 from intphys.dynamics import copy_last
 from intphys.evaluate.figures import make_figures, video_input
 from intphys.evaluate.methods import active_methods, bf16_rollouts_on
-from intphys.evaluate.motion import above_floor, perception_floor, summarise_floor
+from intphys.evaluate.motion import (above_floor, particle_error, perception_floor, summarise_floor,
+                                     summarise_particle_error)
 from intphys.evaluate.quantities import resolve
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollouts import free_classes, hold_last, run_rollout, score_step
@@ -55,6 +57,17 @@ def test_bf16_rollouts_auto_follows_the_cpu(setting, native, on):
     assert bf16_rollouts_on(ev, native) is on
     assert ("learned_bf16" in active_methods(ev, native)) is on
     assert {"learned", "copy_last"} <= set(active_methods(ev, native))
+
+
+@pytest.mark.parametrize("network, bf16", [({}, True), ({"global_context": True}, False), ({"layer_norm": True}, False)],
+                         ids=["kernels", "global_context", "layer_norm"])
+def test_no_bf16_row_for_a_model_whose_rollouts_run_float32_only(network, bf16):
+    from intphys.dynamics.network import EncodePropagateDecode
+
+    model = SimpleNamespace(network=EncodePropagateDecode(7, 5, 3, hidden=8, **network))
+    ev = OmegaConf.create({"bf16_rollouts": True})
+    assert ("learned_bf16" in active_methods(ev, True, model=model)) is bf16
+    assert "learned" in active_methods(ev, True, model=model)
 
 
 def test_copy_last_rollout_scores_the_true_motion():
@@ -118,6 +131,11 @@ def test_report_csv_and_figures(tmp_path):
     methods = {m: {"test": summarise_method(sc, quantities)} for m, sc in scores.items()}
     for by in methods.values():
         by["test"]["above_floor"] = above_floor(by["test"]["late_chamfer"], floor["late_chamfer"])
+    every = np.arange(ep.positions.shape[1])    # the rollouts start from every grain, in order
+    for name in methods:
+        r = scores[name][0].rollout
+        methods[name]["test"]["particle_error"] = summarise_particle_error(
+            [particle_error(r.pred, ep.positions, every, T - 1)])
     verdict = versus_copy_last(methods["learned"]["test"]["chamfer_mean"], methods["copy_last"]["test"]["chamfer_mean"],
                                0.01)
     m = {"scenario": "granular_push", "scale": "tiny", "materials": ["granular"], "methods": methods,
@@ -153,11 +171,15 @@ def test_report_csv_and_figures(tmp_path):
     assert "| learned | test | granular | 1.000 | 0.0000 | 0.0000 | 0.0000 | 0.00 |" in report
     assert "| copy_last | test | push_displacement | m | 0.0000 | 0.0600 | 0.0600 | 1 | 0 |" in report
     assert f"| test | granular | {floor['chamfer_matched']['granular']:.4f} |" in report
+    assert "## Per-particle error (with correspondence)" in report
+    assert "| learned | test | 0.0000 | 0.0000 | 0.0000 | 0 |" in report
+    assert "| copy_last | test | 0.0350 | 0.0550 | 0.0600 | 0 |" in report      # 1..6 cm; late third 5, 6 cm
     rows = (write_csv(tmp_path / "m.csv", m)).read_text().splitlines()
     assert rows[0].startswith("scenario,method") and any("perception,test,granular,chamfer" in r for r in rows)
     values = {tuple(r.split(",")[1:5]): r.split(",")[5] for r in rows[1:]}
     assert float(values["learned", "test", "granular", "motion_ratio"]) == pytest.approx(1.0, abs=1e-5)
     assert float(values["copy_last", "test", "all", "push_displacement_last_abs_error"]) == pytest.approx(0.06)
+    assert float(values["copy_last", "test", "all", "particle_error_last"]) == pytest.approx(0.06)
     assert float(values["perception_floor", "test", "granular", "late_chamfer"]) == floor["late_chamfer"]["granular"]
 
 

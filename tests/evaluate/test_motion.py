@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from intphys.evaluate.motion import above_floor, perception_floor, score_motion, summarise_floor, summarise_motion
+from intphys.evaluate.motion import (above_floor, particle_error, perception_floor, score_motion, summarise_floor,
+                                     summarise_motion, summarise_particle_error)
 from intphys.shared.pointsets import chamfer_distance, fps_indices, late_start, matched_chamfer
 
 FREE = {1: "fluid"}
@@ -105,3 +106,34 @@ def test_perception_floor_and_how_far_above_it():
     assert above_floor({"fluid": None}, f["late_chamfer"])["fluid"] == {"ratio": None, "difference_m": None}
     with pytest.raises(ValueError, match="frames"):
         perception_floor(clouds, truth, CLS, FREE, 5)
+
+
+def test_particle_error_follows_each_particle():
+    """A subset predicted 3 mm off its particles (a 3-4-0 mm offset is 5 mm) scores 5 mm at
+    every step; copy-last scores the particles' own displacement; a shuffled prediction
+    with the same positions (the Chamfer's zero) is charged for the swap."""
+    rng = np.random.default_rng(0)
+    T, P = 7, 40
+    start = rng.random((P, 3))
+    drift = np.arange(T)[:, None, None] * np.array([0.01, 0.0, 0.0])      # 1 cm a frame along x
+    truth = start[None] + drift
+    subset = np.array([3, 5, 8, 13, 21, 34])
+    pred = truth[1:, subset] + np.array([0.003, 0.004, 0.0])
+    np.testing.assert_allclose(particle_error(pred, truth, subset, 6), 0.005, rtol=1e-9)
+    copy = np.repeat(truth[:1, subset], 6, axis=0)
+    np.testing.assert_allclose(particle_error(copy, truth, subset, 6), 0.01 * np.arange(1, 7), rtol=1e-9)
+    swapped = truth[1:, subset][:, ::-1]
+    assert (particle_error(swapped, truth, subset, 6) > 0.1).all()
+    with pytest.raises(ValueError, match="6 points for a subset of 5"):
+        particle_error(pred, truth, subset[:5], 6)
+    with pytest.raises(ValueError, match="7 steps"):
+        particle_error(pred, truth, subset, 7)
+
+
+def test_particle_error_summary_means_steps_late_third_and_last_step():
+    a = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])          # late third: steps 4, 5 (0-based)
+    b = np.array([2.0, np.nan, 2.0])                      # a non-finite step is skipped and counted
+    s = summarise_particle_error([a, b])
+    assert s["mean"] == pytest.approx((21 + 4) / 8) and s["late"] == pytest.approx((5 + 6 + 2) / 3)
+    assert s["last"] == pytest.approx((6 + 2) / 2) and s["skipped_steps"] == 1
+    assert s["per_step"][:3] == [1.5, 2.0, 2.5] and s["per_step"][3:] == [4.0, 5.0, 6.0]

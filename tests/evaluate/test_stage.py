@@ -99,3 +99,31 @@ def test_missing_inputs_name_the_command_that_makes_them(pour):
     fake_clouds(cfg, DatasetIndex.from_config(cfg))
     with pytest.raises(MissingStageOutput, match=r"no trained dynamics model .*stage=dynamics scenario=fluid_pour"):
         stage.run(cfg)
+
+
+def test_particle_baseline_gets_the_per_particle_error(pour, monkeypatch):
+    """source=particles: every method also gets the per-particle error against the same
+    simulator particles; copy-last's last-step error is how far the subset moved."""
+    cfg = pour
+    with open_dict(cfg):
+        cfg.eval.stiff_cases = []
+        cfg.eval.max_episodes = 1
+        cfg.eval.splits = ["test"]
+        cfg.eval.videos = False
+        cfg.dynamics.data.source, cfg.dynamics.data.max_particles = "particles", 30
+    monkeypatch.setattr(stage, "dynamics_summary", lambda cfg, index: {"checkpoint": "stand-in"})
+    monkeypatch.setattr(inference, "load_dynamics", lambda path: None)
+    monkeypatch.setattr(inference, "rollout", sinking)
+    stage.run(cfg)
+    out = Path(cfg.paths.output_dir) / "eval"
+    m = strict_json((out / "metrics.json").read_text())
+    index = DatasetIndex.from_config(cfg)
+    path = index.episode_paths("test")[0]
+    ep = read_episode(path, images=False, frame_stride=stage.frame_stride(cfg))
+    subset = stage._subset(cfg, ep, path.stem)
+    steps = ep.n_frames - 1
+    moved = np.linalg.norm(ep.positions[steps, subset] - ep.positions[0, subset], axis=-1).mean()
+    copy = m["methods"]["copy_last"]["test"]["particle_error"]
+    assert copy["last"] == pytest.approx(moved, rel=1e-5) and copy["skipped_steps"] == 0
+    assert m["methods"]["learned"]["test"]["particle_error"]["mean"] > 0
+    assert "## Per-particle error (with correspondence)" in (out / "report.md").read_text()
