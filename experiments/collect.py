@@ -85,6 +85,8 @@ def job_rows(jobs: list[dict]) -> list[dict]:
                     "late_chamfer": r["late_chamfer"], "time_per_step_s": r["time_per_step_s"]}
             flat.update({f"motion_ratio.{k}": x for k, x in r["motion_ratio"].items()})
             flat.update({f"{k}_last_error": x for k, x in r["quantities"].items()})
+            if r.get("particle_error") is not None:
+                flat["particle_error"] = r["particle_error"]
             flat["engine_per_frame_s"] = (m.get("timings") or {}).get("engine_per_frame_s")
             out.append(flat)
     return out
@@ -132,13 +134,16 @@ def _pm(g: dict, key: str, fmt: str = ".4f") -> str:
 def markdown(groups: list[dict]) -> str:
     motion = sorted({k for g in groups for k in g if k.startswith("motion_ratio.") and not k.endswith("_std")})
     quants = sorted({k for g in groups for k in g if k.endswith("_last_error")})
+    # The per-particle error exists only where a method has correspondence: a column when any has.
+    particle = any(g.get("particle_error") is not None for g in groups)
     head = ["scene", "setting", "method", "split", "n", "Chamfer", "late Chamfer",
             *[f"motion {k.split('.', 1)[1]}" for k in motion], *[k.replace("_last_error", "") for k in quants],
-            "s / step"]
+            *(["per-particle error"] if particle else []), "s / step"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for g in groups:
         cells = [g["scenario"], g["setting"], g["method"], g["split"], str(g["n"]), _pm(g, "chamfer"),
                  _pm(g, "late_chamfer"), *[_pm(g, k, ".2f") for k in motion], *[_pm(g, k, ".3f") for k in quants],
+                 *([_pm(g, "particle_error")] if particle else []),
                  "-" if g.get("time_per_step_s") is None or g["method"].startswith("copy_last")
                  else format(g["time_per_step_s"], ".4f")]
         lines.append("| " + " | ".join(cells) + " |")

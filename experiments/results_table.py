@@ -36,7 +36,9 @@ def rows(metrics: dict) -> list[dict]:
             out.append({"scenario": metrics["scenario"], "method": name, "split": split,
                         "chamfer": v.get("chamfer_mean"), "late_chamfer": v.get("late_chamfer_mean"),
                         "motion_ratio": v.get("motion_ratio") or {}, "time_per_step_s": v.get("time_per_step_s"),
-                        "quantities": {q: r.get("last_abs_error") for q, r in (v.get("quantities") or {}).items()}})
+                        "quantities": {q: r.get("last_abs_error") for q, r in (v.get("quantities") or {}).items()},
+                        # with correspondence only (the baselines on the simulator's particles)
+                        "particle_error": (v.get("particle_error") or {}).get("mean")})
     return out
 
 

@@ -17,7 +17,6 @@ Glossary: H scored steps, N predicted points, P simulator particles, T frames. S
   k >= floor(2H / 3) of each rollout's H steps.
 - The perception floor: the same density-matched Chamfer of the inferred cloud of frame
   k + 1 against the simulator's particles at that frame, over the rollout's steps.
-
 - ``particle_error`` (only where the prediction has correspondence: the
   ground-truth-particle baselines start from a subset of the simulator's particles and
   keep their order): mean over points of |x_pred(k) - x_sim(k + 1)| for the same

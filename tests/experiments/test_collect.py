@@ -83,3 +83,25 @@ def test_a_setting_names_what_the_jobs_set_besides_scene_method_and_seed():
 def test_a_folder_without_finished_jobs_says_so(tmp_path):
     with pytest.raises(SystemExit, match="no finished jobs"):
         main([str(tmp_path)])
+
+
+def test_the_per_particle_error_is_a_column_only_where_a_method_has_it(tmp_path):
+    """Jobs of a baseline with correspondence carry ``particle_error``: averaged over seeds
+    like every metric, a column of the table; a table without it has no such column."""
+    for seed, err in ((0, 0.02), (1, 0.04)):
+        fake_job(tmp_path, str(seed), ["baseline=gt_particles", f"seed={seed}"], 0.01, model="gt_particles", seed=seed)
+        path = tmp_path / str(seed) / "eval" / "metrics.json"
+        m = json.loads(path.read_text())
+        m["source"] = "particles"
+        m["methods"]["learned"]["test"]["particle_error"] = {"mean": err, "late": 2 * err, "last": 3 * err}
+        path.write_text(json.dumps(m))
+    main([str(tmp_path), "--out", str(tmp_path / "out")])
+    table = (tmp_path / "out" / "table.md").read_text().splitlines()
+    assert "per-particle error" in table[0]
+    row = next(line for line in table if "| gt_particles |" in line)
+    assert "0.0300 ± 0.0141" in row
+    assert next(line for line in table if "copy_last (particle start)" in line).count("| - |") >= 1
+    plain = tmp_path / "plain"
+    grid(plain)
+    main([str(plain), "--out", str(plain / "out")])
+    assert "per-particle error" not in (plain / "out" / "table.md").read_text()
