@@ -3,6 +3,8 @@ the ones a single process makes (analytic engine here; Genesis: tests/generate/t
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from conftest import compose_cfg
@@ -103,3 +105,34 @@ def test_a_corrupt_file_in_a_stored_setting_is_named(tmp_path):
     (dataset_root(cfg) / "episodes" / "env3_0000.h5").write_bytes(b"truncated")
     with pytest.raises(CorruptEpisodeError, match="env3_0000.h5"):
         generate_in_workers([cfg], workers=2)
+
+
+def test_a_worker_killed_without_a_word_is_reported_with_its_exit_code(tmp_path):
+    """A worker that dies silently (here SIGKILL, as the kernel's OOM killer does) stops the
+    generation with its exit code instead of waiting for it forever."""
+    import multiprocessing
+    import os
+    import signal
+    import threading
+    import time
+
+    cfg = compose_cfg(["scenario=granular_push", "generate.engine=analytic"], tmp_path)
+    errors = []
+
+    def generate():
+        try:
+            generate_in_workers([cfg], workers=2)
+        except RuntimeError as e:
+            errors.append(str(e))
+
+    thread = threading.Thread(target=generate)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not multiprocessing.active_children() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    victim = multiprocessing.active_children()[0]   # killed while it still imports: long before it finishes
+    os.kill(victim.pid, signal.SIGKILL)
+    thread.join(120)
+    assert not thread.is_alive()
+    assert len(errors) == 1 and re.search(r"worker \d exited with code -9 before it finished", errors[0])
+    assert not (dataset_root(cfg) / "dataset.json").exists()
