@@ -81,5 +81,8 @@ readout:
   # silhouette (an unbounded cone); at small scale 2 cut the FPS-thinned error of the
   # cubes and grains 3-4x (docs/perception.md).
   min_views: 2
+  # Same-class grid neighbours (of 26) a labelled point needs to be kept; 0 keeps every
+  # point. FPS keeps stray voxels first (extract.py).
+  min_neighbours: 0
   block: 65536                 # points per field call
   frames_per_encode: 8

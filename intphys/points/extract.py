@@ -26,7 +26,12 @@ Per frame:
    FluidPour at small scale, opaque containers: visible-first voting gave the fluid a
    precision of 0.91 where plain all-view voting gave 0.33 — in the side views the
    containers cover the fluid.)
-5. Subsampling: farthest point sampling per class with ``fpsample.bucket_fps_kdline_sampling``
+5. Isolated voxels (``min_neighbours`` > 0): a labelled point with fewer than
+   ``min_neighbours`` points of its own class among its 26 grid neighbours is dropped.
+   Farthest point sampling picks the points farthest from the rest first, so a stray
+   voxel of a blurred field (a liquid point floating above the container's rim) is kept
+   at any FPS share and weighs as much as a point of the bulk.
+6. Subsampling: farthest point sampling per class with ``fpsample.bucket_fps_kdline_sampling``
    keeping ``max(1, round(ratio * n))`` of the n points of each class (start index 0, so
    reruns give the same cloud).
 
@@ -170,6 +175,27 @@ def vote_labels(classes_at: Tensor, visible: Tensor, inside: Tensor, n_classes: 
     return torch.where(counts.max(-1).values > 0, counts.argmax(-1), torch.zeros_like(counts[:, 0]))
 
 
+def isolated(flat_index: np.ndarray, labels: np.ndarray, resolution: int, min_neighbours: int) -> np.ndarray:
+    """Bool (K,): the points with fewer than ``min_neighbours`` points of the same label
+    among their 26 grid neighbours. flat_index (K,) grid indices (``Grid.points``' order),
+    labels (K,) class ids. ``min_neighbours`` 0 marks none."""
+    out = np.zeros(len(flat_index), bool)
+    if min_neighbours <= 0 or len(flat_index) == 0:
+        return out
+    n = resolution
+    ijk = np.stack(np.unravel_index(flat_index, (n, n, n)), axis=1)
+    kernel = torch.ones(1, 1, 3, 3, 3)
+    kernel[0, 0, 1, 1, 1] = 0.0
+    for c in np.unique(labels):
+        sel = np.nonzero(labels == c)[0]
+        volume = torch.zeros(1, 1, n, n, n)
+        i, j, k = (torch.from_numpy(ijk[sel, a]) for a in range(3))
+        volume[0, 0, i, j, k] = 1.0
+        count = F.conv3d(volume, kernel, padding=1)[0, 0, i, j, k]
+        out[sel] = (count < min_neighbours).numpy()
+    return out
+
+
 def fps_count(n: int, ratio: float) -> int:
     """Points FPS keeps of n: max(1, round(ratio * n)), at most n (0 for 0)."""
     return 0 if n == 0 else min(n, max(1, int(round(ratio * n))))
@@ -207,6 +233,8 @@ class PointExtractor:
         frames_per_encode: frames whose views are encoded in one encoder call.
         occluder_threshold: occupancy from which a voxel hides what lies behind it.
         min_views: views a grid point must fall inside to be kept (carving).
+        min_neighbours: same-class grid neighbours (of 26) a labelled point needs to be
+            kept (0: keep every point).
     """
 
     grid: Grid
@@ -220,6 +248,7 @@ class PointExtractor:
     frames_per_encode: int = 8
     occluder_threshold: float = 0.99
     min_views: int = 2
+    min_neighbours: int = 0
 
     def __post_init__(self):
         self.points = self.grid.points()
@@ -251,6 +280,10 @@ class PointExtractor:
             classes_at = torch.gather(masks.flatten(1), 1, proj.pix[:, kept])   # (V, K)
             pts = self.points[kept].numpy()
             labels = vote_labels(classes_at, vis, inside, self.n_classes).numpy()
+        stray = isolated(kept.numpy(), labels, self.grid.resolution, self.min_neighbours)
+        stats["isolated"] = int((stray & np.isin(labels, self.classes)).sum())
+        if stray.any():
+            labels = np.where(stray, 0, labels)     # as if unlabelled: neither sampled nor in ``dense``
         out_p, out_c = [], []
         for c in self.classes:
             sel = np.nonzero(labels == c)[0]

@@ -44,7 +44,8 @@ def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:
                           fps_ratio=fps_ratio(cfg.scenario, cfg.scale), threshold=float(r.threshold),
                           carve=bool(r.carve), dilate_px=int(r.dilate_px), block=int(r.block),
                           frames_per_encode=int(r.frames_per_encode),
-                          occluder_threshold=float(r.occluder_threshold), min_views=int(r.min_views))
+                          occluder_threshold=float(r.occluder_threshold), min_views=int(r.min_views),
+                          min_neighbours=int(r.get("min_neighbours", 0)))
 
 
 def checkpoint_stamp(checkpoint: str) -> str:

@@ -248,6 +248,7 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
                  _path(r, key), value, "an occupancy in (0, 1)")
     _bool(r, "carve")
     _positive_int(r, "dilate_px", minimum=0)
+    _positive_int(r, "min_neighbours", minimum=0)
     min_views = _get(r, "min_views")
     _require(isinstance(min_views, int) and not isinstance(min_views, bool) and 1 <= min_views <= views,
              _path(r, "min_views"), min_views, f"an integer in 1..{views} (the views rendered at this scale)")

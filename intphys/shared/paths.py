@@ -60,7 +60,10 @@ def readout_grid(cfg: DictConfig) -> tuple[tuple[float, float, float], float, in
 def points_key(cfg: DictConfig) -> str:
     """Key of the inferred clouds: the NeRF's key, the read-out settings, grid, FPS share, classes."""
     centre, extent, resolution = readout_grid(cfg)
-    return config_key(perception_key(cfg), cfg.perception.readout, [centre, extent, resolution],
+    readout = OmegaConf.to_container(cfg.perception.readout, resolve=True)
+    if readout.get("min_neighbours", 0) == 0:    # added after clouds were cached: off, in no key
+        readout.pop("min_neighbours", None)
+    return config_key(perception_key(cfg), readout, [centre, extent, resolution],
                       fps_ratio(cfg.scenario, cfg.scale), list(cfg.scenario.classes))
 
 

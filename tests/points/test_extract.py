@@ -9,7 +9,8 @@ from omegaconf import OmegaConf
 from torch import nn
 
 from intphys.perception.views import SourceViews
-from intphys.points.extract import Grid, PointExtractor, farthest_point_subsample, fps_count, occupancy_from_density
+from intphys.points.extract import (Grid, PointExtractor, farthest_point_subsample, fps_count, isolated,
+                                    occupancy_from_density)
 from intphys.shared.cameras import camera_centres, camera_rig, pixel_grid, pixel_rays
 
 CAMS = OmegaConf.create({"target_m": [0.0, 0.0, 0.1], "radius_m": 1.0, "elevations_deg": [20, 45, 20, 45, 20, 75],
@@ -160,3 +161,49 @@ def test_points_inside_one_image_only_are_carved_with_min_views_2():
     assert carve(proj, masks, 0, min_views=2).tolist() == [True, False, False]
     masks[1] = 0                                     # view 1 sees background at pixel 0
     assert carve(proj, masks, 0, min_views=1).tolist() == [False, True, False]
+
+
+def test_isolated_voxels_are_the_ones_without_enough_same_class_neighbours():
+    """A 3x3x3 block of class 1 (corner voxels: 7 neighbours, centre: 26), one stray
+    voxel of class 1 two cells away, and a class-2 voxel touching the block (no class-2
+    neighbour: isolated, whatever class-1 voxels surround it)."""
+    n = 10
+    block = [(i, j, k) for i in range(2, 5) for j in range(2, 5) for k in range(2, 5)]
+    cells = block + [(7, 7, 7), (5, 3, 3)]
+    labels = np.array([1] * 27 + [1, 2])
+    flat = np.ravel_multi_index(np.array(cells).T, (n, n, n))
+    assert not isolated(flat, labels, n, 0).any()
+    one = isolated(flat, labels, n, 1)
+    assert one.tolist() == [False] * 27 + [True, True]
+    seven, eight = isolated(flat, labels, n, 7), isolated(flat, labels, n, 8)
+    assert not seven[:27].any()
+    corners = [c in {(a, b, d) for a in (2, 4) for b in (2, 4) for d in (2, 4)} for c in block]
+    assert eight[:27].tolist() == corners and eight[27:].all()
+    edge = np.ravel_multi_index(np.array([(0, 0, 0), (0, 0, 1)]).T, (n, n, n))   # at the grid's border
+    assert not isolated(edge, np.array([1, 1]), n, 1).any()
+
+
+def test_min_neighbours_drops_a_stray_voxel_and_keeps_the_bodies():
+    """A speck of class 1 (one voxel, seen by the masks) 8 cm above its sphere
+    survives the read-out, and FPS would keep it at any share; with ``min_neighbours=3``
+    it is gone and the spheres keep (nearly) all their points."""
+    speck = ((0.00625, 0.00625, 0.25625), 0.011, 1)     # on a voxel centre; the next centres are 1.25 cm away
+    spheres = [*SPHERES, speck]
+    from intphys.points.extract import Projection
+
+    def read(ex):
+        K, E = rig()
+        masks = sphere_masks(K, E, spheres)
+        views = SourceViews(torch.zeros(1, 6, 1, 1, 1), K[None], E[None], (RES, RES))
+        return ex.frame(SphereField(spheres=spheres), views, masks, Projection.of(ex.points, K, E, (RES, RES)),
+                        camera_centres(E))
+
+    def near_speck(out):
+        return int((np.linalg.norm(out.points - np.array(speck[0]), axis=-1) < 0.03).sum())
+
+    plain, cleaned = read(extractor()), read(extractor(min_neighbours=3))
+    assert near_speck(plain) >= 1 and plain.stats["isolated"] == 0
+    assert near_speck(cleaned) == 0 and cleaned.stats["isolated"] >= 1
+    for k in (1, 2):
+        assert (cleaned.class_id == k).sum() >= 0.98 * ((plain.class_id == k).sum() - (k == 1) * near_speck(plain))
+    assert near_speck(read(extractor(fps_ratio=0.05))) >= 1        # FPS alone keeps the stray point
