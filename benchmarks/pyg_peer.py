@@ -21,6 +21,8 @@ class PygEncodePropagateDecode(MessagePassing):
     """``EncodePropagateDecode``'s function on ``net``'s weights; same call signature."""
 
     def __init__(self, net: EncodePropagateDecode):
+        if net.global_context:
+            raise ValueError("the PyG peer writes the DPI-Net layers only: global_context=True has no peer")
         super().__init__(aggr="add", flow="source_to_target")
         self.net = net
         self.matmul_dtype = torch.float32          # read by ParticleSimulator.bf16 (float32 only here)
@@ -30,8 +32,10 @@ class PygEncodePropagateDecode(MessagePassing):
         return torch.relu(self.net.edge_propagator.linear(torch.cat([z_e, h_i, h_j], dim=-1)))
 
     def forward(self, x_v: torch.Tensor, x_e: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
-                n_out: int | None = None) -> torch.Tensor:
-        """x_v (V, F_v), x_e (E, F_e), recv/send (E,) -> (n_out, O), as ``EncodePropagateDecode.forward``."""
+                n_out: int | None = None, batch: torch.Tensor | None = None,
+                n_graphs: int | None = None) -> torch.Tensor:
+        """x_v (V, F_v), x_e (E, F_e), recv/send (E,) -> (n_out, O), as ``EncodePropagateDecode.forward``
+        (``batch`` and ``n_graphs`` are accepted for the same signature and unused: no global context)."""
         net = self.net
         n_out = len(x_v) if n_out is None else n_out
         z_v, z_e = net.node_encoder(x_v), net.edge_encoder(x_e)
