@@ -186,7 +186,8 @@ def summarise_motion(scores: list[dict[str, MaterialMotion]]) -> dict:
 def particle_error(pred: np.ndarray, truth: np.ndarray, subset: np.ndarray, steps: int) -> np.ndarray:
     """Per step k = 0 .. steps - 1 the mean distance (m) of predicted point i to simulator
     particle ``subset[i]`` at frame k + 1: pred (H, N, 3), truth (T, P, 3), subset (N,)
-    indices into the P particles -> (steps,). NaN at a step with a non-finite point."""
+    indices into the P particles -> (steps,). Not finite at a step with a non-finite point
+    (``summarise_particle_error`` skips and counts it)."""
     if pred.shape[1] != len(subset):
         raise ValueError(f"the prediction has {pred.shape[1]} points for a subset of {len(subset)} particles")
     if steps > min(len(pred), len(truth) - 1):

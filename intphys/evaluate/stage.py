@@ -164,8 +164,7 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
             subset = _subset(st.cfg, ep, name)
             for m, r in rollouts.items():
                 steps = min(r.steps, ep.n_frames - 1)
-                per_particle[m].append(particle_error(r.pred, ep.positions, subset, steps) if r.finite
-                                       else np.full(steps, np.nan))
+                per_particle[m].append(particle_error(r.pred, ep.positions, subset, steps))
         if ev.save_rollouts:
             write_rollouts(st.out_dir / "rollouts" / split / f"{name}.h5", name, split,
                            {m: (r.pred, r.pred_class) for m, r in rollouts.items()})

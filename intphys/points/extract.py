@@ -280,8 +280,10 @@ class PointExtractor:
             classes_at = torch.gather(masks.flatten(1), 1, proj.pix[:, kept])   # (V, K)
             pts = self.points[kept].numpy()
             labels = vote_labels(classes_at, vis, inside, self.n_classes).numpy()
-        stray = isolated(kept.numpy(), labels, self.grid.resolution, self.min_neighbours)
-        stats["isolated"] = int((stray & np.isin(labels, self.classes)).sum())
+        stray = np.zeros(len(labels), bool)
+        voted = np.isin(labels, self.classes)
+        stray[voted] = isolated(kept.numpy()[voted], labels[voted], self.grid.resolution, self.min_neighbours)
+        stats["isolated"] = int(stray.sum())
         if stray.any():
             labels = np.where(stray, 0, labels)     # as if unlabelled: neither sampled nor in ``dense``
         out_p, out_c = [], []

@@ -57,12 +57,29 @@ def readout_grid(cfg: DictConfig) -> tuple[tuple[float, float, float], float, in
     return tuple(float(c) for c in sc.grid.center_m), grid_extent_m(sc), grid_resolution(sc, cfg.scale)
 
 
+def hashed_part(cfg: DictConfig, hashed_only_when_set: dict) -> dict:
+    """``cfg`` as a plain dict without the keys that sit at their neutral value
+    (``hashed_only_when_set``: name -> neutral; a dotted name is a nested key). Keys added
+    after results were cached are listed there, so the results made before them keep their key."""
+    d = OmegaConf.to_container(cfg, resolve=True)
+    for name, neutral in hashed_only_when_set.items():
+        *parents, leaf = name.split(".")
+        node = d
+        for parent in parents:
+            node = node.get(parent) or {}
+        if node.get(leaf, neutral) == neutral:
+            node.pop(leaf, None)
+    return d
+
+
+# Read-out keys added after clouds were cached (``hashed_part``).
+READOUT_KEYS_HASHED_ONLY_WHEN_SET = {"min_neighbours": 0}
+
+
 def points_key(cfg: DictConfig) -> str:
     """Key of the inferred clouds: the NeRF's key, the read-out settings, grid, FPS share, classes."""
     centre, extent, resolution = readout_grid(cfg)
-    readout = OmegaConf.to_container(cfg.perception.readout, resolve=True)
-    if readout.get("min_neighbours", 0) == 0:    # added after clouds were cached: off, in no key
-        readout.pop("min_neighbours", None)
+    readout = hashed_part(cfg.perception.readout, READOUT_KEYS_HASHED_ONLY_WHEN_SET)
     return config_key(perception_key(cfg), readout, [centre, extent, resolution],
                       fps_ratio(cfg.scenario, cfg.scale), list(cfg.scenario.classes))
 
@@ -84,8 +101,8 @@ def existing_points_dir(cfg: DictConfig) -> Path:
 # ---- dynamics -------------------------------------------------------------------------
 
 # Keys added to ``dynamics`` after models were cached: at these values they enter no key,
-# so the models trained before them stay valid; any other value makes a new key. A dotted
-# name is a nested key (``network.global_context``: dynamics.network.global_context).
+# so the models trained before them stay valid; any other value makes a new key
+# (``hashed_part``; ``network.global_context`` is dynamics.network.global_context).
 KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None, "shape_pose": "current",
                              "network.global_context": False}
 # Keys that set how fast a model trains, not which model: in no key.
@@ -103,14 +120,7 @@ def dynamics_key(cfg: DictConfig, source_key: str) -> str:
     """Key of a trained model: its config, delta, d_min, the epochs it trains for (the
     scene's when ``dynamics.epochs`` is null), its input clouds (``source_key``: the
     points key, or the generation key for the simulator's particles) and the seed."""
-    d = OmegaConf.to_container(cfg.dynamics, resolve=True)
-    for name, neutral in KEYS_HASHED_ONLY_WHEN_SET.items():
-        *parents, leaf = name.split(".")
-        node = d
-        for parent in parents:
-            node = node.get(parent) or {}
-        if node.get(leaf, neutral) == neutral:
-            node.pop(leaf, None)
+    d = hashed_part(cfg.dynamics, KEYS_HASHED_ONLY_WHEN_SET)
     for name in KEYS_NOT_HASHED:
         d.pop(name, None)
     return config_key(d, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),

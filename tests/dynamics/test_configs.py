@@ -110,3 +110,15 @@ def test_only_granular_push_trains_its_particle_baseline_on_burn_in_windows(make
     assert (pour.burn_in, pour.horizon) == (False, 2)
     forced = make_cfg(["scenario=granular_push", "baseline=gt_particles", "dynamics.data.burn_in=false"])
     assert forced.dynamics.data.burn_in is False
+
+
+def test_the_isolated_voxel_filter_off_keeps_the_clouds_cached_before_it(make_cfg):
+    from omegaconf import open_dict
+
+    from intphys.shared.paths import points_key
+
+    base, without = make_cfg([]), make_cfg([])
+    with open_dict(without):
+        del without.perception.readout["min_neighbours"]
+    assert points_key(base) == points_key(without)
+    assert points_key(make_cfg(["perception.readout.min_neighbours=3"])) != points_key(base)

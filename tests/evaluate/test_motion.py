@@ -137,3 +137,10 @@ def test_particle_error_summary_means_steps_late_third_and_last_step():
     assert s["mean"] == pytest.approx((21 + 4) / 8) and s["late"] == pytest.approx((5 + 6 + 2) / 3)
     assert s["last"] == pytest.approx((6 + 2) / 2) and s["skipped_steps"] == 1
     assert s["per_step"][:3] == [1.5, 2.0, 2.5] and s["per_step"][3:] == [4.0, 5.0, 6.0]
+
+
+def test_a_diverged_particle_rollout_is_skipped_not_averaged():
+    truth = np.zeros((3, 2, 3))
+    pred = np.array([[[0.0, 0.0, 0.01], [0.0, 0.0, 0.01]], [[np.inf, 0.0, 0.0], [0.0, 0.0, 0.0]]])
+    s = summarise_particle_error([particle_error(pred, truth, np.array([0, 1]), 2)])
+    assert s["mean"] == pytest.approx(0.01) and s["skipped_steps"] == 1 and s["last"] is None
