@@ -15,7 +15,8 @@ radius_m, d_min_m (the spacing loss's threshold, from the clouds' spacing),
 val_motion_ratio / val_late_chamfer (the last probe), test_chamfer / copy_last_chamfer
 (mean Chamfer over the rollout steps of the test episodes, against the clouds the model
 trains on), beats_copy_last, clamped.
-``baseline=copy_last`` trains nothing and returns a summary without a checkpoint.
+``baseline=copy_last`` trains nothing and returns a summary without a checkpoint;
+``baseline=nerf_dy`` trains NeRF-dy instead (``intphys.dynamics.nerf_dy.stage``).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 from intphys.dynamics.data import EpisodeClouds, PointCloudDataModule, velocity_scale
 from intphys.dynamics.inference import load_dynamics, rollout
 from intphys.dynamics.module import DynamicsModule
+from intphys.dynamics.nerf_dy import stage as nerf_dy_stage
 from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.dynamics.probe import RolloutProbe
 from intphys.shared.config import check_observed_history, d_min_m, dynamics_epochs
@@ -203,6 +205,8 @@ def _run_dynamics(cfg: DictConfig) -> dict:
     index = DatasetIndex.from_config(cfg)
     if cfg.baseline.name == "copy_last":
         return {"baseline": "copy_last", "checkpoint": None, "key": None, "train_time_s": 0.0}
+    if cfg.baseline.name == "nerf_dy":      # latent dynamics from images: its own model and training
+        return nerf_dy_stage.run(cfg)
     source = cfg.dynamics.data.source
     clouds_dir = existing_points_dir(cfg) if source == "inferred" else None
     key = dynamics_key(cfg, clouds_dir.name if clouds_dir else "particles")

@@ -36,13 +36,15 @@ from intphys.dynamics import inference
 from intphys.dynamics.kernels import NATIVE_BF16
 from intphys.dynamics.stage import frame_stride
 from intphys.evaluate.figures import VideoInput, log_tensorboard, make_figures, video_input
-from intphys.evaluate.methods import active_methods, bf16_rollouts_on, runs_bf16
+from intphys.dynamics.nerf_dy import stage as nerf_dy_stage
+from intphys.dynamics.nerf_dy.readout import nerf_dy_rollout
+from intphys.evaluate.methods import active_methods, bf16_rollouts_on, copy_last_rollout, runs_bf16
 from intphys.evaluate.motion import above_floor, particle_error, perception_floor, summarise_floor, summarise_particle_error
 from intphys.evaluate.quantities import Quantity, resolve
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollout_files import write_rollouts
 from intphys.evaluate.rollouts import free_classes, run_rollout, score_step
-from intphys.evaluate.stiff import stiff_cases
+from intphys.evaluate.stiff import StiffInput, stiff_cases
 from intphys.evaluate.summary import (
     _first,
     bounded,
@@ -62,13 +64,39 @@ log = logging.getLogger("intphys.evaluate")
 
 def dynamics_summary(cfg: DictConfig, index: DatasetIndex) -> dict:
     """The trained dynamics stage's summary (checkpoint path), or a clear error."""
-    source = cfg.dynamics.data.source
-    key = dynamics_key(cfg, existing_points_dir(cfg).name if source == "inferred" else "particles")
+    key = dynamics_key(cfg, model_source_key(cfg))
     path = index.stage_dir("dynamics", key) / "summary.json"
     if not path.exists():
         raise MissingStageOutput(f"no trained dynamics model at {path.parent}. "
                                  f"Make it with: {make_command('dynamics', cfg)}")
     return json.loads(path.read_text())
+
+
+def model_source_key(cfg: DictConfig) -> str:
+    """What the trained model's key names as its input: images (NeRF-dy), the inferred
+    clouds' points key, or the simulator's particles."""
+    if cfg.baseline.name == "nerf_dy":
+        return nerf_dy_stage.SOURCE_KEY
+    return existing_points_dir(cfg).name if cfg.dynamics.data.source == "inferred" else "particles"
+
+
+def load_model(cfg: DictConfig, checkpoint: str):
+    """The trained model the ``learned`` rows roll out, and the rollout methods it runs."""
+    ev = cfg.eval
+    if cfg.baseline.name == "nerf_dy":
+        return nerf_dy_stage.load(checkpoint, cfg), {"learned": nerf_dy_rollout, "copy_last": copy_last_rollout}
+    model = inference.load_dynamics(checkpoint)
+    methods = active_methods(ev, model=model)
+    if not runs_bf16(model) and bf16_rollouts_on(ev):
+        log.info("learned_bf16 left out: this model (LayerNorm or global context) runs its rollouts "
+                 "in float32 only (intphys/dynamics/network.py)")
+    elif "learned_bf16" not in methods and ev.bf16_rollouts == "auto":
+        log.info("learned_bf16 left out: this CPU has no native bfloat16 products "
+                 "(eval.bf16_rollouts=true runs them emulated, slower than float32)")
+    elif "learned_bf16" in methods and not NATIVE_BF16:
+        log.warning("learned_bf16: this CPU has no native bfloat16 products; they are emulated "
+                    "(slower than float32), so its time per step says little about bfloat16")
+    return model, methods
 
 
 def _stage_json(path: Path) -> dict:
@@ -155,7 +183,9 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
             continue
         horizon = min(int(ev.horizon or ep.n_frames - 1), ep.n_frames - 1)
         shapes = {n: ep.shapes[n]["points"] for n in st.index.shapes}
-        rollouts = {m: run_rollout(fn, st.model, init_p, init_c, shapes, ep.positions, ep.class_id, horizon,
+        # A model that starts from images (NeRF-dy) is bound to this episode's frame 0.
+        model = st.model.for_episode(path) if hasattr(st.model, "for_episode") else st.model
+        rollouts = {m: run_rollout(fn, model, init_p, init_c, shapes, ep.positions, ep.class_id, horizon,
                                    st.free, int(ev.emd_points), st.bounds, float(ep.attrs["dt"]))
                     for m, fn in st.methods.items()}
         for m, r in rollouts.items():
@@ -181,7 +211,7 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
         out.engine_times.append(ep.attrs["sim"]["wall_time_s"] / max(ep.n_frames - 1, 1))
         out.engine_name = ep.attrs["sim"].get("engine", "genesis")
         if split == "test" and len(out.stiff_inputs) < 2:
-            out.stiff_inputs.append((name, ep, init_p, init_c, shapes, horizon))
+            out.stiff_inputs.append(StiffInput(name, ep, init_p, init_c, shapes, horizon, model))
     out.methods = {m: summarise_method(per_method[m], st.quantities) for m in st.methods}
     for m, errors in per_particle.items():
         if errors:
@@ -230,17 +260,7 @@ def run(cfg: DictConfig) -> dict:
     index = DatasetIndex.from_config(cfg)
     dyn = dynamics_summary(cfg, index)
     ev = cfg.eval
-    model = inference.load_dynamics(dyn["checkpoint"])
-    methods = active_methods(ev, model=model)
-    if not runs_bf16(model) and bf16_rollouts_on(ev):
-        log.info("learned_bf16 left out: this model (LayerNorm or global context) runs its rollouts "
-                 "in float32 only (intphys/dynamics/network.py)")
-    elif "learned_bf16" not in methods and ev.bf16_rollouts == "auto":
-        log.info("learned_bf16 left out: this CPU has no native bfloat16 products "
-                 "(eval.bf16_rollouts=true runs them emulated, slower than float32)")
-    elif "learned_bf16" in methods and not NATIVE_BF16:
-        log.warning("learned_bf16: this CPU has no native bfloat16 products; they are emulated "
-                    "(slower than float32), so its time per step says little about bfloat16")
+    model, methods = load_model(cfg, dyn["checkpoint"])
     st = EvalSetup(cfg, index, model, methods,
                    free_classes(index.classes, index.materials), resolve(list(cfg.scenario.get("quantities") or [])),
                    existing_points_dir(cfg) if cfg.dynamics.data.source == "inferred" else None,
@@ -261,7 +281,8 @@ def run(cfg: DictConfig) -> dict:
         engine_times += out.engine_times
         engine_name = out.engine_name if out.engine_times else engine_name
         stiff_inputs += out.stiff_inputs
-    stiff = stiff_cases(cfg, st.model, stiff_inputs, st.free, st.bounds) if ev.stiff_cases else []
+    stiff = (stiff_cases(cfg, st.model, stiff_inputs, st.free, st.bounds, st.methods["learned"])
+             if ev.stiff_cases else [])
     extra = results["learned"].get("extrapolate", {})
     if ev.stiff_cases and extra.get("episodes"):
         # The extrapolate setting (more liquid / grains than any training setting) is a

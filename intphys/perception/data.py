@@ -111,6 +111,7 @@ def _to_item(store: FrameStore, ref: FrameRef, src: np.ndarray, views: np.ndarra
         "rays_d": torch.from_numpy(d),
         "rgb": torch.from_numpy(images[views, rows, cols]).float() / 255.0,               # (R, 3)
         "fg": torch.from_numpy((masks[views, rows, cols] > 0).astype(np.float32)),         # (R,)
+        "cls": torch.from_numpy(masks[views, rows, cols].astype(np.int64)),                # (R,) mask class
         "ref": torch.tensor([ref.episode, ref.t]),
     }
 

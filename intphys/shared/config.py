@@ -300,9 +300,36 @@ def validate_dynamics(d: DictConfig) -> None:
     _optional_positive_int(d, "num_threads")
     _optional_positive_int(d, "eval_horizon")
     _one_of(d, "checkpoint_metric", CHECKPOINT_METRICS)
+    if d.get("nerf_dy") is not None:
+        validate_nerf_dy(d.nerf_dy)
     if d.checkpoint_metric != "val/loss" and d.data.source != "particles":
         raise ConfigError(f"invalid config: dynamics.checkpoint_metric={d.checkpoint_metric} scores rollouts "
                           f"with the simulator's particles; allowed with dynamics.data.source=inferred: val/loss")
+
+
+def validate_nerf_dy(n: DictConfig) -> None:
+    """The NeRF-dy baseline's sizes and training settings (conf/baseline/nerf_dy.yaml)."""
+    for key in ("latent", "n_anchors", "n_samples"):
+        _positive_int(n, key)
+    if not n.encoder_channels or any(int(c) < 1 for c in n.encoder_channels):
+        raise ConfigError(f"invalid config: dynamics.nerf_dy.encoder_channels={list(n.encoder_channels)}; "
+                          "allowed: a non-empty list of positive integers")
+    for key in ("width", "n_blocks"):
+        _positive_int(n.field, key)
+    _positive_int(n.field, "n_freqs", minimum=0)
+    for key in ("hidden", "layers"):
+        _positive_int(n.forward, key)
+    ae = n.autoencoder
+    for key in ("max_steps", "frames_per_batch", "rays_per_frame", "frames_per_epoch", "val_frames"):
+        _positive_int(ae, key)
+    _positive_float(ae, "lr")
+    _fraction(ae, "fg_fraction")
+    for key in ("rgb_weight", "class_weight", "occupancy_weight", "occupancy_solid_weight"):
+        _non_negative_float(ae, key)
+    f = n.forward_training
+    for key in ("steps", "horizon", "batch_size", "val_every"):
+        _positive_int(f, key)
+    _positive_float(f, "lr")
 
 
 def check_observed_history(d: DictConfig) -> None:

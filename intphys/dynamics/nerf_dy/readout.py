@@ -1,0 +1,140 @@
+"""From a NeRF-dy latent to a labelled cloud, and NeRF-dy's rollout for the evaluation.
+
+Decoding follows our read-out (``intphys.points.extract``) where it can: the field's
+density on the read-out grid, occupancy ``1 - exp(-sigma * voxel) > threshold``, then per
+class farthest point sampling. Two steps differ because a predicted frame has no images:
+no carving with the masks, and each point's label is the field's own class (argmax of
+its class logits) instead of a vote of the masks.
+
+The evaluation compares clouds of a fixed size per material (the start cloud's), so a
+decoded frame is brought to the start cloud's per-class counts: FPS when it has more
+points, every point plus repeats (farthest first) when it has fewer. A class with no
+occupied voxel at a step keeps its points of the step before (counted in
+``RolloutInfo.empty_decodes`` and logged: the decoder lost that material).
+
+Glossary: G grid points, K kept points, N start-cloud points, H horizon, Z latent size.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from intphys.dynamics.nerf_dy.model import NerfDy
+from intphys.points.extract import Grid, occupancy_from_density
+from intphys.shared.episode import open_episode
+from intphys.shared.pointsets import fps_indices
+from intphys.shared.training import finite_or_raise
+
+log = logging.getLogger(__name__)
+
+
+@torch.inference_mode()
+def decode_cloud(model: NerfDy, z: torch.Tensor, grid: Grid, threshold: float, classes: tuple[int, ...],
+                 block: int = 65536) -> tuple[np.ndarray, np.ndarray]:
+    """z (Z,) -> points (K, 3) float32 and class ids (K,) of the occupied grid cells whose
+    predicted class is in ``classes``."""
+    pts = grid.points()
+    sig, lab = [], []
+    for chunk in pts.split(block):
+        s, logits, _ = model.field(chunk[None], z[None])
+        sig.append(s[0])
+        lab.append(logits[0].argmax(-1) + 1)          # class ids: 0 is the background
+    sigma = finite_or_raise(torch.cat(sig), "NeRF-dy decoded density")
+    label = torch.cat(lab)
+    keep = (occupancy_from_density(sigma, grid.voxel) > threshold) & torch.isin(label, torch.tensor(classes))
+    return pts[keep].numpy().astype(np.float32), label[keep].numpy().astype(np.uint8)
+
+
+def resample(points: np.ndarray, n: int) -> np.ndarray:
+    """Exactly n of ``points`` (K >= 1, 3): FPS when K >= n, else all K and repeats in FPS order."""
+    order = fps_indices(points, min(n, len(points)))
+    if len(order) < n:
+        order = np.resize(fps_indices(points, len(points)), n)
+    return points[order]
+
+
+def match_counts(points: np.ndarray, class_id: np.ndarray, init_class: np.ndarray,
+                 previous: np.ndarray) -> tuple[np.ndarray, int]:
+    """A decoded cloud arranged like the start cloud: (N, 3) where row i has class
+    ``init_class[i]``; classes the decode lacks keep ``previous`` (N, 3). Returns it and
+    the number of classes that were missing."""
+    out = previous.copy()
+    missing = 0
+    for c in np.unique(init_class):
+        rows = np.nonzero(init_class == c)[0]
+        have = points[class_id == c]
+        if len(have) == 0:
+            missing += 1
+            continue
+        out[rows] = resample(have, len(rows))
+    return out, missing
+
+
+@dataclass
+class RolloutInfo:
+    """What a NeRF-dy rollout reports besides its points."""
+
+    empty_decodes: int = 0
+    n_clamped: int = 0      # the evaluation's field for clamped points: NeRF-dy clamps none
+
+
+class EpisodeModel:
+    """NeRF-dy bound to one episode: the latent of its frame-0 images is the start state.
+
+    Args:
+        model: the trained networks (eval mode).
+        images0: (V, H, W, 3) uint8 images of frame 0; extrinsics: (V, 4, 4).
+        grid, threshold, classes: the read-out (the scene's grid, the scale's threshold, the free classes).
+    """
+
+    starts_from_images = True
+
+    def __init__(self, model: NerfDy, images0: np.ndarray, extrinsics: np.ndarray, grid: Grid, threshold: float,
+                 classes: tuple[int, ...]):
+        self.model, self.grid, self.threshold, self.classes = model, grid, float(threshold), tuple(classes)
+        with torch.inference_mode():
+            self.z0 = model.encode(torch.from_numpy(np.ascontiguousarray(images0))[None],
+                                   torch.as_tensor(extrinsics, dtype=torch.float32)[None])[0]
+        self.frame_stride = model.frame_stride
+
+
+class NerfDyPredictor:
+    """The trained model with its read-out, bound to an episode by ``for_episode``."""
+
+    starts_from_images = True
+
+    def __init__(self, model: NerfDy, grid: Grid, threshold: float, classes: tuple[int, ...]):
+        self.model, self.grid, self.threshold, self.classes = model.eval(), grid, float(threshold), tuple(classes)
+        self.frame_stride = model.frame_stride
+
+    def for_episode(self, path: str | Path) -> EpisodeModel:
+        with open_episode(path) as f:
+            images0 = f["images"][0]
+            extrinsics = f["cameras/extrinsics"][()]
+        return EpisodeModel(self.model, images0, extrinsics, self.grid, self.threshold, self.classes)
+
+
+@torch.inference_mode()
+def nerf_dy_rollout(bound: EpisodeModel, init_points, init_class, shape_points, horizon: int):
+    """The evaluation's rollout signature: the start cloud only sets the per-class counts
+    (and the points kept for a class a decode loses); the start state is the latent of
+    frame 0's images. Returns pred (H, N, 3) and a ``RolloutInfo``."""
+    init_points = np.asarray(init_points, dtype=np.float32)
+    init_class = np.asarray(init_class)
+    actions = bound.model.actions(shape_points, horizon)
+    z, prev, info, out = bound.z0, init_points, RolloutInfo(), []
+    for k in range(horizon):
+        z = finite_or_raise(bound.model.step(z[None], actions[k][None])[0], f"NeRF-dy latent at step {k + 1}")
+        pts, cls = decode_cloud(bound.model, z, bound.grid, bound.threshold, bound.classes)
+        prev, missing = match_counts(pts, cls, init_class, prev)
+        info.empty_decodes += missing
+        out.append(prev)
+    if info.empty_decodes:
+        log.warning("NeRF-dy: %d (step, class) decodes had no occupied voxel; those points were held",
+                    info.empty_decodes)
+    return torch.from_numpy(np.stack(out)) if out else torch.zeros((0, len(init_points), 3)), info

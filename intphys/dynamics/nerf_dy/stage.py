@@ -1,0 +1,129 @@
+"""``python run.py stage=dynamics baseline=nerf_dy``: train NeRF-dy; ``load`` it for the evaluation.
+
+Outputs, under ``<dataset>/dynamics/<key>/`` (the dynamics key with source ``images``):
+the autoencoder's Lightning checkpoints (``best.ckpt``, ``last.ckpt``: an interrupted
+run resumes there), ``nerf_dy.pt`` (the whole model: its config and weights),
+``forward_curve.csv`` (phase 2's validation curve) and ``summary.json``. A finished key
+is reused.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import time
+from pathlib import Path
+
+import lightning as L
+import torch
+from omegaconf import DictConfig
+
+from intphys.dynamics.nerf_dy.model import NerfDy
+from intphys.dynamics.nerf_dy.readout import NerfDyPredictor
+from intphys.dynamics.nerf_dy.train import AutoencoderModule, encode_episode, train_forward
+from intphys.perception.data import MultiViewDataModule
+from intphys.perception.stage import scene_box
+from intphys.points.stage import read_grid
+from intphys.shared.config import grid_voxel_m, n_views
+from intphys.shared.dataset import DatasetIndex, write_json_atomic
+from intphys.shared.episode import open_episode
+from intphys.shared.materials import MATERIAL_OF_CLASS
+from intphys.shared.paths import dynamics_key
+from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint, save_fast_dev_run
+
+log = logging.getLogger("intphys.dynamics")
+SOURCE_KEY = "images"
+MODEL_FILE = "nerf_dy.pt"
+
+
+def model_config(cfg: DictConfig, index: DatasetIndex) -> dict:
+    """The plain-dict config ``NerfDy`` is rebuilt from (stored in ``nerf_dy.pt``)."""
+    n = cfg.dynamics.nerf_dy
+    with open_episode(index.episode_paths("train")[0]) as f:
+        shape_points = [int(f[f"shapes/{s}/points"].shape[1]) for s in index.shapes]
+    return {"latent": int(n.latent), "encoder_channels": [int(c) for c in n.encoder_channels],
+            "field": {k: (float(v) if isinstance(v, float) else int(v)) for k, v in n.field.items()},
+            "forward": {k: int(v) for k, v in n.forward.items()},
+            "bounds": scene_box(cfg), "n_classes": len(index.classes), "shape_points": shape_points,
+            "n_anchors": int(n.n_anchors), "frame_stride": int(cfg.dynamics.frame_stride),
+            "classes": list(index.classes), "shapes": list(index.shapes)}
+
+
+def free_class_ids(classes: list[str], materials: list[str]) -> tuple[int, ...]:
+    return tuple(i for i, c in enumerate(classes) if MATERIAL_OF_CLASS.get(c) in materials)
+
+
+def run(cfg: DictConfig) -> dict:
+    """Train (or reuse) NeRF-dy for ``cfg``; returns the summary (module docstring)."""
+    index = DatasetIndex.from_config(cfg)
+    key = dynamics_key(cfg, SOURCE_KEY)
+    out_dir = index.stage_dir("dynamics", key)
+    summary_path = out_dir / "summary.json"
+    fast = bool(cfg.trainer.fast_dev_run)
+    if summary_path.exists() and not fast:
+        log.info("NeRF-dy %s already trained: %s", key, out_dir)
+        return json.loads(summary_path.read_text())
+    n = cfg.dynamics.nerf_dy
+    ae = n.autoencoder
+    L.seed_everything(cfg.seed, workers=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    model = NerfDy(model_config(cfg, index))
+    dm = MultiViewDataModule(index, frames_per_batch=int(ae.frames_per_batch), rays_per_frame=int(ae.rays_per_frame),
+                             n_source=n_views(cfg.scale, cfg.scenario), fg_fraction=float(ae.fg_fraction),
+                             train_frames_per_epoch=int(ae.frames_per_epoch), val_frames=int(ae.val_frames),
+                             val_rays=int(ae.rays_per_frame), preload=True, num_workers=0, seed=int(cfg.seed))
+    module = AutoencoderModule(model, lr=float(ae.lr), n_samples=int(n.n_samples),
+                               occupancy_voxel=grid_voxel_m(cfg.scenario, cfg.scale),
+                               rgb_weight=float(ae.rgb_weight), class_weight=float(ae.class_weight),
+                               occupancy_weight=float(ae.occupancy_weight),
+                               occupancy_solid_weight=float(ae.occupancy_solid_weight))
+    trainer = make_trainer(cfg, "nerf_dy", out_dir, max_epochs=10**6, monitor="val/loss", max_steps=int(ae.max_steps))
+    t0 = time.perf_counter()
+    trainer.fit(module, datamodule=dm, ckpt_path=None if fast else resume_checkpoint(out_dir))
+    ae_time = time.perf_counter() - t0
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
+    best = save_fast_dev_run(trainer, out_dir) if fast else (trainer.checkpoint_callback.best_model_path
+                                                             or str(out_dir / "last.ckpt"))
+    state = load_checkpoint(best)["state_dict"]
+    module.load_state_dict(state)
+    model = module.model.eval()
+
+    t1 = time.perf_counter()
+    f = n.forward_training
+    train_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("train")]
+    val_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("val")]
+    fwd = train_forward(model, train_eps, val_eps, steps=2 if fast else int(f.steps), horizon=int(f.horizon),
+                        batch_size=int(f.batch_size), lr=float(f.lr), val_every=int(f.val_every), seed=int(cfg.seed))
+    fwd_time = time.perf_counter() - t1
+    with (out_dir / "forward_curve.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["step", "train_loss", "val_error", "copy_last_error"])
+        w.writeheader()
+        w.writerows(fwd["curve"])
+    checkpoint = out_dir / MODEL_FILE
+    torch.save({"config": model.config, "state_dict": model.state_dict()}, checkpoint)
+    summary = {"key": key, "baseline": "nerf_dy", "checkpoint": str(checkpoint), "autoencoder_checkpoint": best,
+               "train_time_s": ae_time + fwd_time, "autoencoder_time_s": ae_time, "forward_time_s": fwd_time,
+               "steps": trainer.global_step, "epochs": trainer.current_epoch,
+               "val_loss": metrics.get("val/loss"), "val_psnr": metrics.get("val/psnr"),
+               "val_class_accuracy": metrics.get("val/class_accuracy"),
+               "forward_val_error": fwd["val_error"], "forward_copy_last_error": fwd["copy_last_error"],
+               "forward_best_step": fwd["best_step"], "materials": index.materials, "source": SOURCE_KEY,
+               "avg_neighbours": None}
+    write_json_atomic(summary_path, summary)
+    log.info("NeRF-dy: autoencoder %d steps in %.1f s (val PSNR %.2f dB, class accuracy %.3f); forward model "
+             "latent error %.4f against copy-last's %.4f (validation, whole episodes)", summary["steps"], ae_time,
+             summary["val_psnr"] or float("nan"), summary["val_class_accuracy"] or float("nan"),
+             fwd["val_error"], fwd["copy_last_error"])
+    return summary
+
+
+def load(checkpoint: str | Path, cfg: DictConfig) -> NerfDyPredictor:
+    """The trained model of ``nerf_dy.pt`` with the run's read-out (grid, threshold, free classes)."""
+    ckpt = load_checkpoint(checkpoint)
+    if "config" not in ckpt or "state_dict" not in ckpt:
+        raise ValueError(f"{checkpoint} is not a NeRF-dy model file (no config / state_dict)")
+    model = NerfDy(ckpt["config"])
+    model.load_state_dict(ckpt["state_dict"])
+    classes = free_class_ids(ckpt["config"]["classes"], list(cfg.scenario.materials))
+    return NerfDyPredictor(model, read_grid(cfg), float(cfg.perception.readout.threshold), classes)
