@@ -34,12 +34,18 @@ from tqdm import tqdm
 from intphys.dynamics import data as dynamics_data
 from intphys.dynamics import inference
 from intphys.dynamics.kernels import NATIVE_BF16
-from intphys.dynamics.stage import frame_stride
-from intphys.evaluate.figures import VideoInput, log_tensorboard, make_figures, video_input
 from intphys.dynamics.nerf_dy import stage as nerf_dy_stage
 from intphys.dynamics.nerf_dy.readout import nerf_dy_rollout
+from intphys.dynamics.stage import frame_stride
+from intphys.evaluate.figures import VideoInput, log_tensorboard, make_figures, video_input
 from intphys.evaluate.methods import active_methods, bf16_rollouts_on, copy_last_rollout, runs_bf16
-from intphys.evaluate.motion import above_floor, particle_error, perception_floor, summarise_floor, summarise_particle_error
+from intphys.evaluate.motion import (
+    above_floor,
+    particle_error,
+    perception_floor,
+    summarise_floor,
+    summarise_particle_error,
+)
 from intphys.evaluate.quantities import Quantity, resolve
 from intphys.evaluate.report import write_csv, write_report
 from intphys.evaluate.rollout_files import write_rollouts

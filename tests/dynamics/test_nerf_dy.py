@@ -1,6 +1,7 @@
 """The NeRF-dy baseline: its networks, actions, read-out, forward training and stage."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -183,7 +184,7 @@ def test_the_stage_trains_saves_and_the_evaluation_scores_it(make_cfg, tmp_path)
     assert summary["baseline"] == "nerf_dy" and summary["checkpoint"].endswith("nerf_dy.pt")
     assert np.isfinite(summary["forward_val_error"]) and summary["val_psnr"] > 0
     out = evaluate_stage.run(cfg)
-    metrics = json.loads(open(out["metrics"]).read())
+    metrics = json.loads(Path(out["metrics"]).read_text())
     assert metrics["model"] == "nerf_dy" and set(metrics["methods"]) == {"learned", "copy_last"}
     assert metrics["methods"]["learned"]["test"]["episodes"] >= 1
     cases = {r["case"] for r in metrics["stability"]}

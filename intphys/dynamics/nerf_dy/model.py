@@ -25,6 +25,7 @@ Glossary: B batch, V views, H x W image size, Z latent size, P points, C mask cl
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from itertools import pairwise
 
 import numpy as np
 import torch
@@ -126,7 +127,7 @@ class ForwardModel(nn.Module):
         super().__init__()
         dims = [latent + action_dim] + [hidden] * (layers - 1)
         mods: list[nn.Module] = []
-        for a, b in zip(dims[:-1], dims[1:]):
+        for a, b in pairwise(dims):
             mods += [nn.Linear(a, b), nn.ReLU()]
         mods.append(nn.Linear(dims[-1], latent))
         nn.init.zeros_(mods[-1].weight)      # starts as "nothing changes" (copy-last in latent space)
