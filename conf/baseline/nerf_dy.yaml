@@ -39,9 +39,18 @@ dynamics:
       class_weight: 0.1
       occupancy_weight: 0.1
       occupancy_solid_weight: 0.3
+    # Occupancy thresholds tried on the validation frames (encoded, then decoded); the one
+    # whose clouds lie closest to the simulator's particles is kept (readout.py). At the
+    # scale's 0.9 the FluidPour decoder left every frame without a fluid point.
+    threshold_candidates: [0.9, 0.5, 0.2, 0.1, 0.05]
     forward_training:
       steps: 3000
-      horizon: 4                 # model steps per training window
+      # Chosen on FluidPour's validation episodes (latent error of whole-episode rollouts,
+      # copy-last 1.15): H = 4, lr 1e-3, no noise: best 0.44 at step 50, 0.47 at the end;
+      # H = 8, lr 3e-4, noise 0.1, decay 0.01: best 0.40 at step 150, 0.48 at the end.
+      horizon: 8                 # model steps per training window
       batch_size: 32
-      lr: 1.0e-3
-      val_every: 100
+      lr: 3.0e-4
+      latent_noise: 0.1          # on each window's start latent, x each dimension's spread
+      weight_decay: 0.01
+      val_every: 50

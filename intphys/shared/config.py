@@ -330,6 +330,12 @@ def validate_nerf_dy(n: DictConfig) -> None:
     for key in ("steps", "horizon", "batch_size", "val_every"):
         _positive_int(f, key)
     _positive_float(f, "lr")
+    for key in ("latent_noise", "weight_decay"):
+        _non_negative_float(f, key)
+    cands = list(n.threshold_candidates)
+    if not cands or not all(isinstance(t, (int, float)) and 0 < t < 1 for t in cands):
+        raise ConfigError(f"invalid config: dynamics.nerf_dy.threshold_candidates={cands}; "
+                          "allowed: a non-empty list of occupancies in (0, 1)")
 
 
 def check_observed_history(d: DictConfig) -> None:

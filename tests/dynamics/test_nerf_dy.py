@@ -10,7 +10,14 @@ from omegaconf import open_dict
 from torch import nn
 
 from intphys.dynamics.nerf_dy.model import NerfDy, ViewEncoder, anchor_indices, render_latent, shape_actions
-from intphys.dynamics.nerf_dy.readout import EpisodeModel, decode_cloud, match_counts, nerf_dy_rollout, resample
+from intphys.dynamics.nerf_dy.readout import (
+    EpisodeModel,
+    choose_threshold,
+    decode_cloud,
+    match_counts,
+    nerf_dy_rollout,
+    resample,
+)
 from intphys.dynamics.nerf_dy.train import LatentEpisode, episode_error, train_forward
 from intphys.points.extract import Grid
 
@@ -103,6 +110,37 @@ def test_decode_reads_the_occupied_cells_with_the_fields_own_labels():
     assert (cls[pts[:, 0] < 0] == 1).all() and (cls[pts[:, 0] > 0] == 2).all()
     only_one, cls1 = decode_cloud(model, torch.zeros(8), grid, 0.9, classes=(1,))
     assert (cls1 == 1).all() and len(only_one) < len(pts)
+
+
+class GradedBall(nn.Module):
+    """One-voxel occupancy 1 - r / 0.4 around the box centre (0 beyond): the cloud read at
+    threshold t is the ball of radius 0.4 (1 - t); every point is class 1."""
+
+    def __init__(self, voxel):
+        super().__init__()
+        self.voxel = voxel
+
+    def forward(self, x, z):
+        r = (x - torch.tensor([0.0, 0.0, 0.5])).norm(dim=-1)
+        occ = (1 - r / 0.4).clamp(0, 0.999)
+        sigma = -torch.log1p(-occ) / self.voxel
+        return sigma, torch.stack([torch.ones_like(r), -torch.ones_like(r)], -1), torch.zeros_like(x)
+
+
+def test_the_threshold_is_the_one_whose_clouds_match_the_particles():
+    grid = Grid((0.0, 0.0, 0.5), 1.0, 24)
+    model = NerfDy(tiny_config())
+    model.field = GradedBall(grid.voxel)
+    pts = grid.points().numpy()
+    truth = pts[np.linalg.norm(pts - [0, 0, 0.5], axis=1) < 0.2]          # the ball read at t = 0.5
+    best, scores = choose_threshold(model, [torch.zeros(8)], [(truth, np.ones(len(truth), np.uint8))], grid,
+                                    (1,), [0.9, 0.5, 0.2])
+    assert best == 0.5 and scores[0.5] < min(scores[0.9], scores[0.2])
+    assert scores[0.5] < grid.voxel                                        # the same cells, up to the edge
+    # A class the decoder never gives costs 1 m per frame.
+    _, missing = choose_threshold(model, [torch.zeros(8)], [(truth, np.full(len(truth), 2, np.uint8))], grid,
+                                  (2,), [0.5])
+    assert missing[0.5] == 1.0
 
 
 def test_a_rollout_from_images_has_the_start_clouds_shape():

@@ -27,7 +27,7 @@ import torch
 from intphys.dynamics.nerf_dy.model import NerfDy
 from intphys.points.extract import Grid, occupancy_from_density
 from intphys.shared.episode import open_episode
-from intphys.shared.pointsets import fps_indices
+from intphys.shared.pointsets import chamfer_distance, fps_indices
 from intphys.shared.training import finite_or_raise
 
 log = logging.getLogger(__name__)
@@ -48,6 +48,35 @@ def decode_cloud(model: NerfDy, z: torch.Tensor, grid: Grid, threshold: float, c
     label = torch.cat(lab)
     keep = (occupancy_from_density(sigma, grid.voxel) > threshold) & torch.isin(label, torch.tensor(classes))
     return pts[keep].numpy().astype(np.float32), label[keep].numpy().astype(np.uint8)
+
+
+@torch.inference_mode()
+def choose_threshold(model: NerfDy, latents: list[torch.Tensor], truths: list[tuple[np.ndarray, np.ndarray]],
+                     grid: Grid, classes: tuple[int, ...], candidates: list[float]) -> tuple[float, dict[float, float]]:
+    """The occupancy threshold whose decoded clouds of encoded frames lie closest to the
+    simulator's particles (Chamfer, mean over frames and free classes; a frame whose
+    class decodes empty costs 1 m). ``latents`` (Z,) and ``truths`` (particles (P, 3),
+    class ids (P,)) per validation frame. Returns the threshold (the higher one on a tie)
+    and the score of every candidate."""
+    pts = grid.points()
+    scores = {float(t): [] for t in candidates}
+    for z, (truth, truth_class) in zip(latents, truths):
+        sig, lab = [], []
+        for chunk in pts.split(65536):
+            s_, logits, _ = model.field(chunk[None], z[None])
+            sig.append(s_[0])
+            lab.append(logits[0].argmax(-1) + 1)
+        occ, label = occupancy_from_density(torch.cat(sig), grid.voxel), torch.cat(lab)
+        for t in scores:
+            for c in classes:
+                q = torch.as_tensor(truth[truth_class == c])
+                if not len(q):
+                    continue
+                p = pts[(occ > t) & (label == c)]
+                scores[t].append(float(chamfer_distance(p, q)) if len(p) else 1.0)
+    mean = {t: float(np.mean(v)) if v else float("inf") for t, v in scores.items()}
+    best = min(sorted(mean, reverse=True), key=lambda t: mean[t])
+    return best, mean
 
 
 def resample(points: np.ndarray, n: int) -> np.ndarray:

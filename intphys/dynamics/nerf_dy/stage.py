@@ -20,14 +20,14 @@ import torch
 from omegaconf import DictConfig
 
 from intphys.dynamics.nerf_dy.model import NerfDy
-from intphys.dynamics.nerf_dy.readout import NerfDyPredictor
+from intphys.dynamics.nerf_dy.readout import NerfDyPredictor, choose_threshold
 from intphys.dynamics.nerf_dy.train import AutoencoderModule, encode_episode, train_forward
 from intphys.perception.data import MultiViewDataModule
 from intphys.perception.stage import scene_box
 from intphys.points.stage import read_grid
 from intphys.shared.config import grid_voxel_m, n_views
 from intphys.shared.dataset import DatasetIndex, write_json_atomic
-from intphys.shared.episode import open_episode
+from intphys.shared.episode import open_episode, read_episode
 from intphys.shared.materials import MATERIAL_OF_CLASS
 from intphys.shared.paths import dynamics_key
 from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint, save_fast_dev_run
@@ -92,9 +92,13 @@ def run(cfg: DictConfig) -> dict:
     t1 = time.perf_counter()
     f = n.forward_training
     train_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("train")]
+    val_paths = index.episode_paths("val") or index.episode_paths("train")[:1]
     val_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("val")]
+    threshold, threshold_scores = readout_threshold(model, cfg, index, val_paths, val_eps or train_eps[:1])
+    model.config["threshold"] = threshold
     fwd = train_forward(model, train_eps, val_eps, steps=2 if fast else int(f.steps), horizon=int(f.horizon),
-                        batch_size=int(f.batch_size), lr=float(f.lr), val_every=int(f.val_every), seed=int(cfg.seed))
+                        batch_size=int(f.batch_size), lr=float(f.lr), val_every=int(f.val_every), seed=int(cfg.seed),
+                        latent_noise=float(f.latent_noise), weight_decay=float(f.weight_decay))
     fwd_time = time.perf_counter() - t1
     with (out_dir / "forward_curve.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["step", "train_loss", "val_error", "copy_last_error"])
@@ -108,7 +112,9 @@ def run(cfg: DictConfig) -> dict:
                "val_loss": metrics.get("val/loss"), "val_psnr": metrics.get("val/psnr"),
                "val_class_accuracy": metrics.get("val/class_accuracy"),
                "forward_val_error": fwd["val_error"], "forward_copy_last_error": fwd["copy_last_error"],
-               "forward_best_step": fwd["best_step"], "materials": index.materials, "source": SOURCE_KEY,
+               "forward_best_step": fwd["best_step"], "readout_threshold": threshold,
+               "readout_threshold_chamfer": {str(k): v for k, v in threshold_scores.items()},
+               "materials": index.materials, "source": SOURCE_KEY,
                "avg_neighbours": None}
     write_json_atomic(summary_path, summary)
     log.info("NeRF-dy: autoencoder %d steps in %.1f s (val PSNR %.2f dB, class accuracy %.3f); forward model "
@@ -118,12 +124,34 @@ def run(cfg: DictConfig) -> dict:
     return summary
 
 
+def readout_threshold(model: NerfDy, cfg: DictConfig, index: DatasetIndex, paths, episodes) -> tuple[float, dict]:
+    """The decoder's occupancy threshold, chosen on the validation episodes' encoded frames
+    (``readout.choose_threshold``; candidates ``dynamics.nerf_dy.threshold_candidates``).
+    Its density is not our NeRF's: no visual hull trained it, so the scale's read-out
+    threshold (0.9 at small scale) left whole frames without a fluid point."""
+    latents, truths = [], []
+    for path, e in zip(paths, episodes):
+        ep = read_episode(path, images=False, frame_stride=model.frame_stride)
+        for t in range(len(e.z)):
+            latents.append(e.z[t])
+            truths.append((ep.positions[t], ep.class_id))
+    classes = free_class_ids(list(index.classes), list(index.materials))
+    best, scores = choose_threshold(model, latents, truths, read_grid(cfg), classes,
+                                    [float(t) for t in cfg.dynamics.nerf_dy.threshold_candidates])
+    log.info("NeRF-dy read-out threshold %.2f (validation Chamfer of the decoded frames, m: %s)", best,
+             ", ".join(f"{t:g}: {v:.4f}" for t, v in scores.items()))
+    return best, scores
+
+
 def load(checkpoint: str | Path, cfg: DictConfig) -> NerfDyPredictor:
-    """The trained model of ``nerf_dy.pt`` with the run's read-out (grid, threshold, free classes)."""
+    """The trained model of ``nerf_dy.pt`` with its read-out: the scene's grid, the
+    threshold chosen on validation (the scale's read-out threshold for a file without
+    one) and the free classes."""
     ckpt = load_checkpoint(checkpoint)
     if "config" not in ckpt or "state_dict" not in ckpt:
         raise ValueError(f"{checkpoint} is not a NeRF-dy model file (no config / state_dict)")
     model = NerfDy(ckpt["config"])
     model.load_state_dict(ckpt["state_dict"])
     classes = free_class_ids(ckpt["config"]["classes"], list(cfg.scenario.materials))
-    return NerfDyPredictor(model, read_grid(cfg), float(cfg.perception.readout.threshold), classes)
+    threshold = float(ckpt["config"].get("threshold", cfg.perception.readout.threshold))
+    return NerfDyPredictor(model, read_grid(cfg), threshold, classes)

@@ -137,9 +137,14 @@ def episode_error(model: NerfDy, episodes: list[LatentEpisode], scale: Tensor, c
 
 
 def train_forward(model: NerfDy, train: list[LatentEpisode], val: list[LatentEpisode], steps: int, horizon: int,
-                  batch_size: int, lr: float, val_every: int, seed: int, progress: bool = True) -> dict:
+                  batch_size: int, lr: float, val_every: int, seed: int, progress: bool = True,
+                  latent_noise: float = 0.0, weight_decay: float = 0.0) -> dict:
     """Phase 2 (module docstring). Trains ``model.forward_model`` in place and leaves it at
-    its best validation state; returns the curve and the best / copy-last errors."""
+    its best validation state; returns the curve and the best / copy-last errors.
+
+    ``latent_noise``: Gaussian noise on each window's start latent, in units of each
+    dimension's spread (a rollout feeds the model its own, imperfect latents);
+    ``weight_decay``: AdamW's decoupled decay (a few hundred transitions train it)."""
     usable = [e for e in train if len(e.z) > horizon]
     if not usable:
         raise ValueError(f"NeRF-dy forward training: no training episode has more than horizon={horizon} "
@@ -149,7 +154,8 @@ def train_forward(model: NerfDy, train: list[LatentEpisode], val: list[LatentEpi
     model.forward_model.set_action_statistics(torch.cat([e.actions for e in train]))
     windows = [(i, t) for i, e in enumerate(usable) for t in range(len(e.z) - horizon)]
     rng = np.random.default_rng(seed)
-    opt = torch.optim.Adam(model.forward_model.parameters(), lr=lr)
+    opt = torch.optim.AdamW(model.forward_model.parameters(), lr=lr, weight_decay=weight_decay)
+    gen = torch.Generator().manual_seed(seed)
     check = val or usable
     copy_err = episode_error(model, check, scale, copy_last=True)
     best = (episode_error(model, check, scale), 0, copy.deepcopy(model.forward_model.state_dict()))
@@ -160,6 +166,8 @@ def train_forward(model: NerfDy, train: list[LatentEpisode], val: list[LatentEpi
         z0 = torch.stack([usable[windows[j][0]].z[windows[j][1]] for j in pick])
         acts = torch.stack([usable[windows[j][0]].actions[windows[j][1]:windows[j][1] + horizon] for j in pick])
         target = torch.stack([usable[windows[j][0]].z[windows[j][1] + 1:windows[j][1] + 1 + horizon] for j in pick])
+        if latent_noise > 0:
+            z0 = z0 + latent_noise * scale * torch.randn(z0.shape, generator=gen)
         loss = finite_or_raise((((latent_rollout(model, z0, acts) - target) / scale) ** 2).mean(),
                                "NeRF-dy forward-model loss")
         opt.zero_grad()
