@@ -83,6 +83,9 @@ def run(cfg: DictConfig) -> dict:
     trainer.fit(module, datamodule=dm, ckpt_path=None if fast else resume_checkpoint(out_dir))
     ae_time = time.perf_counter() - t0
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
+    if "val/loss" not in metrics and not fast:     # resumed at its step budget: nothing was validated
+        metrics = {k: float(v) for k, v in trainer.validate(module, datamodule=dm, ckpt_path="best",
+                                                             verbose=False)[0].items()}
     best = save_fast_dev_run(trainer, out_dir) if fast else (trainer.checkpoint_callback.best_model_path
                                                              or str(out_dir / "last.ckpt"))
     state = load_checkpoint(best)["state_dict"]
