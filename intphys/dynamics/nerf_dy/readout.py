@@ -34,20 +34,25 @@ log = logging.getLogger(__name__)
 
 
 @torch.inference_mode()
-def decode_cloud(model: NerfDy, z: torch.Tensor, grid: Grid, threshold: float, classes: tuple[int, ...],
-                 block: int = 65536) -> tuple[np.ndarray, np.ndarray]:
-    """z (Z,) -> points (K, 3) float32 and class ids (K,) of the occupied grid cells whose
-    predicted class is in ``classes``."""
-    pts = grid.points()
+def grid_occupancy(model: NerfDy, z: torch.Tensor, grid: Grid, block: int = 65536) -> tuple[torch.Tensor, torch.Tensor]:
+    """The decoder of latent z (Z,) on every grid cell: one-voxel occupancy (G,) and the
+    predicted class id (G,) (argmax of the class logits; 0, the background, never)."""
     sig, lab = [], []
-    for chunk in pts.split(block):
+    for chunk in grid.points().split(block):
         s, logits, _ = model.field(chunk[None], z[None])
         sig.append(s[0])
-        lab.append(logits[0].argmax(-1) + 1)          # class ids: 0 is the background
+        lab.append(logits[0].argmax(-1) + 1)
     sigma = finite_or_raise(torch.cat(sig), "NeRF-dy decoded density")
-    label = torch.cat(lab)
-    keep = (occupancy_from_density(sigma, grid.voxel) > threshold) & torch.isin(label, torch.tensor(classes))
-    return pts[keep].numpy().astype(np.float32), label[keep].numpy().astype(np.uint8)
+    return occupancy_from_density(sigma, grid.voxel), torch.cat(lab)
+
+
+def decode_cloud(model: NerfDy, z: torch.Tensor, grid: Grid, threshold: float,
+                 classes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """z (Z,) -> points (K, 3) float32 and class ids (K,) of the occupied grid cells whose
+    predicted class is in ``classes``."""
+    occ, label = grid_occupancy(model, z, grid)
+    keep = (occ > threshold) & torch.isin(label, torch.tensor(classes))
+    return grid.points()[keep].numpy().astype(np.float32), label[keep].numpy().astype(np.uint8)
 
 
 @torch.inference_mode()
@@ -61,19 +66,14 @@ def choose_threshold(model: NerfDy, latents: list[torch.Tensor], truths: list[tu
     pts = grid.points()
     scores = {float(t): [] for t in candidates}
     for z, (truth, truth_class) in zip(latents, truths):
-        sig, lab = [], []
-        for chunk in pts.split(65536):
-            s_, logits, _ = model.field(chunk[None], z[None])
-            sig.append(s_[0])
-            lab.append(logits[0].argmax(-1) + 1)
-        occ, label = occupancy_from_density(torch.cat(sig), grid.voxel), torch.cat(lab)
-        for t in scores:
+        occ, label = grid_occupancy(model, z, grid)
+        for t, values in scores.items():
             for c in classes:
                 q = torch.as_tensor(truth[truth_class == c])
                 if not len(q):
                     continue
                 p = pts[(occ > t) & (label == c)]
-                scores[t].append(float(chamfer_distance(p, q)) if len(p) else 1.0)
+                values.append(float(chamfer_distance(p, q)) if len(p) else 1.0)
     mean = {t: float(np.mean(v)) if v else float("inf") for t, v in scores.items()}
     best = min(sorted(mean, reverse=True), key=lambda t: mean[t])
     return best, mean

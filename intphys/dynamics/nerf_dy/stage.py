@@ -65,10 +65,50 @@ def run(cfg: DictConfig) -> dict:
         log.info("NeRF-dy %s already trained: %s", key, out_dir)
         return json.loads(summary_path.read_text())
     n = cfg.dynamics.nerf_dy
-    ae = n.autoencoder
     L.seed_everything(cfg.seed, workers=True)
     out_dir.mkdir(parents=True, exist_ok=True)
-    model = NerfDy(model_config(cfg, index))
+    model, ae = train_autoencoder(cfg, index, NerfDy(model_config(cfg, index)), out_dir, fast)
+
+    t1 = time.perf_counter()
+    f = n.forward_training
+    train_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("train")]
+    val_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("val")]
+    # Tiny datasets may lack val episodes: the threshold is then read on a training episode.
+    threshold, threshold_scores = readout_threshold(
+        model, cfg, index, index.episode_paths("val") or index.episode_paths("train")[:1], val_eps or train_eps[:1])
+    model.config["threshold"] = threshold
+    fwd = train_forward(model, train_eps, val_eps, steps=2 if fast else int(f.steps), horizon=int(f.horizon),
+                        batch_size=int(f.batch_size), lr=float(f.lr), val_every=int(f.val_every), seed=int(cfg.seed),
+                        latent_noise=float(f.latent_noise), weight_decay=float(f.weight_decay))
+    fwd_time = time.perf_counter() - t1
+    with (out_dir / "forward_curve.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["step", "train_loss", "val_error", "copy_last_error"])
+        w.writeheader()
+        w.writerows(fwd["curve"])
+    checkpoint = out_dir / MODEL_FILE
+    torch.save({"config": model.config, "state_dict": model.state_dict()}, checkpoint)
+    summary = {"key": key, "baseline": "nerf_dy", "checkpoint": str(checkpoint), **ae,
+               "train_time_s": ae["autoencoder_time_s"] + fwd_time, "forward_time_s": fwd_time,
+               "forward_val_error": fwd["val_error"], "forward_copy_last_error": fwd["copy_last_error"],
+               "forward_best_step": fwd["best_step"], "readout_threshold": threshold,
+               "readout_threshold_chamfer": {str(k): v for k, v in threshold_scores.items()},
+               "materials": index.materials, "source": SOURCE_KEY,
+               "avg_neighbours": None}
+    write_json_atomic(summary_path, summary)
+    log.info("NeRF-dy: autoencoder %d steps in %.1f s (val PSNR %.2f dB, class accuracy %.3f); forward model "
+             "latent error %.4f against copy-last's %.4f (validation, whole episodes)", summary["steps"],
+             summary["autoencoder_time_s"],
+             summary["val_psnr"] or float("nan"), summary["val_class_accuracy"] or float("nan"),
+             fwd["val_error"], fwd["copy_last_error"])
+    return summary
+
+
+def train_autoencoder(cfg: DictConfig, index: DatasetIndex, model: NerfDy, out_dir: Path,
+                      fast: bool) -> tuple[NerfDy, dict]:
+    """Phase 1 with Lightning (checkpoints and resume in ``out_dir``); returns the model at
+    its best validation loss (eval mode) and the summary's autoencoder entries."""
+    n = cfg.dynamics.nerf_dy
+    ae = n.autoencoder
     dm = MultiViewDataModule(index, frames_per_batch=int(ae.frames_per_batch), rays_per_frame=int(ae.rays_per_frame),
                              n_source=n_views(cfg.scale, cfg.scenario), fg_fraction=float(ae.fg_fraction),
                              train_frames_per_epoch=int(ae.frames_per_epoch), val_frames=int(ae.val_frames),
@@ -81,50 +121,17 @@ def run(cfg: DictConfig) -> dict:
     trainer = make_trainer(cfg, "nerf_dy", out_dir, max_epochs=10**6, monitor="val/loss", max_steps=int(ae.max_steps))
     t0 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=None if fast else resume_checkpoint(out_dir))
-    ae_time = time.perf_counter() - t0
+    took = time.perf_counter() - t0
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
-    if "val/loss" not in metrics and not fast:     # resumed at its step budget: nothing was validated
-        metrics = {k: float(v) for k, v in trainer.validate(module, datamodule=dm, ckpt_path="best",
-                                                             verbose=False)[0].items()}
     best = save_fast_dev_run(trainer, out_dir) if fast else (trainer.checkpoint_callback.best_model_path
                                                              or str(out_dir / "last.ckpt"))
-    state = load_checkpoint(best)["state_dict"]
-    module.load_state_dict(state)
-    model = module.model.eval()
-
-    t1 = time.perf_counter()
-    f = n.forward_training
-    train_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("train")]
-    val_paths = index.episode_paths("val") or index.episode_paths("train")[:1]
-    val_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("val")]
-    threshold, threshold_scores = readout_threshold(model, cfg, index, val_paths, val_eps or train_eps[:1])
-    model.config["threshold"] = threshold
-    fwd = train_forward(model, train_eps, val_eps, steps=2 if fast else int(f.steps), horizon=int(f.horizon),
-                        batch_size=int(f.batch_size), lr=float(f.lr), val_every=int(f.val_every), seed=int(cfg.seed),
-                        latent_noise=float(f.latent_noise), weight_decay=float(f.weight_decay))
-    fwd_time = time.perf_counter() - t1
-    with (out_dir / "forward_curve.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["step", "train_loss", "val_error", "copy_last_error"])
-        w.writeheader()
-        w.writerows(fwd["curve"])
-    checkpoint = out_dir / MODEL_FILE
-    torch.save({"config": model.config, "state_dict": model.state_dict()}, checkpoint)
-    summary = {"key": key, "baseline": "nerf_dy", "checkpoint": str(checkpoint), "autoencoder_checkpoint": best,
-               "train_time_s": ae_time + fwd_time, "autoencoder_time_s": ae_time, "forward_time_s": fwd_time,
-               "steps": trainer.global_step, "epochs": trainer.current_epoch,
-               "val_loss": metrics.get("val/loss"), "val_psnr": metrics.get("val/psnr"),
-               "val_class_accuracy": metrics.get("val/class_accuracy"),
-               "forward_val_error": fwd["val_error"], "forward_copy_last_error": fwd["copy_last_error"],
-               "forward_best_step": fwd["best_step"], "readout_threshold": threshold,
-               "readout_threshold_chamfer": {str(k): v for k, v in threshold_scores.items()},
-               "materials": index.materials, "source": SOURCE_KEY,
-               "avg_neighbours": None}
-    write_json_atomic(summary_path, summary)
-    log.info("NeRF-dy: autoencoder %d steps in %.1f s (val PSNR %.2f dB, class accuracy %.3f); forward model "
-             "latent error %.4f against copy-last's %.4f (validation, whole episodes)", summary["steps"], ae_time,
-             summary["val_psnr"] or float("nan"), summary["val_class_accuracy"] or float("nan"),
-             fwd["val_error"], fwd["copy_last_error"])
-    return summary
+    module.load_state_dict(load_checkpoint(best)["state_dict"])
+    if "val/loss" not in metrics and not fast:     # resumed at its step budget: nothing was validated
+        metrics = {k: float(v) for k, v in trainer.validate(module, datamodule=dm, verbose=False)[0].items()}
+    return module.model.eval(), {
+        "autoencoder_checkpoint": best, "autoencoder_time_s": took, "steps": trainer.global_step,
+        "epochs": trainer.current_epoch, "val_loss": metrics.get("val/loss"), "val_psnr": metrics.get("val/psnr"),
+        "val_class_accuracy": metrics.get("val/class_accuracy")}
 
 
 def readout_threshold(model: NerfDy, cfg: DictConfig, index: DatasetIndex, paths, episodes) -> tuple[float, dict]:
