@@ -227,3 +227,27 @@ def test_the_stage_trains_saves_and_the_evaluation_scores_it(make_cfg, tmp_path)
     assert metrics["methods"]["learned"]["test"]["episodes"] >= 1
     cases = {r["case"] for r in metrics["stability"]}
     assert "long_horizon" in cases and "dense_cloud" not in cases
+
+
+@pytest.mark.slow
+def test_an_interrupted_run_resumes_its_autoencoder_and_a_finished_one_is_reused(make_cfg):
+    """Two real autoencoder steps; the model files removed as if the run died in phase 2:
+    the rerun resumes from last.ckpt at its step budget (no step more) and still reports
+    its validation; a third run reuses the finished key."""
+    from intphys.dynamics.nerf_dy import stage as nerf_dy_stage
+    from intphys.generate.synthetic import write_synthetic_dataset
+
+    cfg = make_cfg(["scenario=fluid_pour", "baseline=nerf_dy", "logger=none",
+                    "dynamics.nerf_dy.autoencoder.max_steps=2", "dynamics.nerf_dy.autoencoder.frames_per_epoch=4",
+                    "dynamics.nerf_dy.autoencoder.val_frames=2", "dynamics.nerf_dy.forward_training.steps=3",
+                    "dynamics.nerf_dy.forward_training.horizon=2"])
+    write_synthetic_dataset(cfg)
+    first = nerf_dy_stage.run(cfg)
+    out = Path(first["checkpoint"]).parent
+    assert first["steps"] == 2 and (out / "last.ckpt").exists() and first["val_loss"] is not None
+    (out / "summary.json").unlink()
+    (out / nerf_dy_stage.MODEL_FILE).unlink()
+    again = nerf_dy_stage.run(cfg)
+    assert again["steps"] == 2 and again["val_loss"] == pytest.approx(first["val_loss"], rel=1e-4)
+    assert (out / nerf_dy_stage.MODEL_FILE).exists()
+    assert nerf_dy_stage.run(cfg) == again
