@@ -122,6 +122,10 @@ class ParticleSimulator(nn.Module):
             positions and type only, so motion reaches the matter by contact alone.
         shape_pose: ``current`` (frame t) or ``next`` (frame t+1): the shape pose that
             builds the edges and relative positions of the step t -> t+1 (module docstring).
+        boundary_features: every node also carries its distance to each of the six walls of
+            the scene bounds, in units of ``radius`` and clipped at 1 (GNS's boundary
+            feature): the table a pile rests on is such a wall, and without it a point
+            only meets it when the position clamp stops it.
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
     can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
     also buffers.
@@ -132,7 +136,7 @@ class ParticleSimulator(nn.Module):
                  bounds: Sequence[Sequence[float]],
                  rigid_link_radius: float | None = None, shape_spacing: float | None = None,
                  feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1,
-                 shape_velocities: bool = True, shape_pose: str = "current"):
+                 shape_velocities: bool = True, shape_pose: str = "current", boundary_features: bool = False):
         super().__init__()
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
@@ -149,6 +153,7 @@ class ParticleSimulator(nn.Module):
             "frame_stride": int(frame_stride),
             "shape_velocities": bool(shape_velocities),
             "shape_pose": shape_pose,
+            "boundary_features": bool(boundary_features),
         }
         # -1: the shape's pose of frame t+1 in the (n_s + 1)-frame window; -2: of frame t.
         self._pose_index = -1 if shape_pose == "next" else -2
@@ -165,7 +170,8 @@ class ParticleSimulator(nn.Module):
         self.rigid_link_radius = float(rigid_link_radius or radius)
         self.shape_spacing = float(shape_spacing) if shape_spacing else 0.5 * float(radius)
         self.feature_clip = float(feature_clip)
-        self.node_in = 3 * self.n_history + self.n_types
+        self.boundary_features = bool(boundary_features)
+        self.node_in = 3 * self.n_history + self.n_types + (6 if self.boundary_features else 0)
         self.edge_in = 4 + 2 * self.n_types
         net_cfg = {k: v for k, v in dict(network).items() if k != "_partial_"}
         self.network = instantiate(net_cfg, node_in=self.node_in, edge_in=self.edge_in, out=3)
@@ -212,10 +218,17 @@ class ParticleSimulator(nn.Module):
 
     # ---- features --------------------------------------------------------------------
 
-    def node_features(self, hist: torch.Tensor, types: torch.Tensor) -> torch.Tensor:
-        """hist (V, n_s, 3) normalised velocities, types (V,) -> (V, F_v)."""
+    def node_features(self, hist: torch.Tensor, types: torch.Tensor, pos: torch.Tensor | None = None) -> torch.Tensor:
+        """hist (V, n_s, 3) normalised velocities, types (V,), pos (V, 3) metres (needed
+        with ``boundary_features``) -> (V, F_v)."""
         h = hist.clamp(-self.feature_clip, self.feature_clip).flatten(1)
-        return torch.cat([h, self._eye[types]], dim=1)
+        if not self.boundary_features:
+            return torch.cat([h, self._eye[types]], dim=1)
+        if pos is None:
+            raise ValueError("boundary_features needs the node positions")
+        lo = ((pos - self.bounds[0]) / self.radius).clamp(0.0, 1.0)
+        hi = ((self.bounds[1] - pos) / self.radius).clamp(0.0, 1.0)
+        return torch.cat([h, self._eye[types], lo, hi], dim=1)
 
     def edge_features(self, pos: torch.Tensor, types: torch.Tensor, recv: torch.Tensor,
                       send: torch.Tensor) -> torch.Tensor:
@@ -247,7 +260,7 @@ class ParticleSimulator(nn.Module):
             shape_hist = torch.zeros_like(shape_hist)
         types = torch.cat([state.kind, state.kind.new_full((len(used),), self.shape_type)])
         pos_all = torch.cat([state.pos, window[self._pose_index]])
-        x_v = self.node_features(torch.cat([state.hist, shape_hist]), types)
+        x_v = self.node_features(torch.cat([state.hist, shape_hist]), types, pos_all)
         x_e = self.edge_features(pos_all, types, graph.recv, send)
         node_batch = torch.cat([state.batch, shape_batch[used]])
         out = self.network(x_v, x_e, graph.recv, send, n_out=N, batch=node_batch, n_graphs=n_samples)

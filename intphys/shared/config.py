@@ -269,6 +269,7 @@ def validate_dynamics(d: DictConfig) -> None:
     _positive_int(d, "frame_stride")
     _bool(d, "gravity_prior")
     _bool(d, "shape_velocities")
+    _bool(d, "boundary_features")
     _one_of(d, "shape_pose", SHAPE_POSES)
     for key in ("hidden", "steps", "encoder_layers"):
         _positive_int(d.network, key)

@@ -252,3 +252,25 @@ def test_shape_pose_next_gives_edges_from_where_the_shape_moves_to():
             - rollout(ahead, pts, cls, [resting], horizon=1)).abs().max() > 1e-5
     with pytest.raises(ValueError, match="shape_pose='previous'; allowed: current, next"):
         small_simulator(shape_pose="previous")
+
+
+def test_boundary_features_are_the_clipped_distances_to_the_walls():
+    """GNS's boundary feature: per wall, distance / radius clipped at 1; the node input
+    grows by 6, a checkpoint's config rebuilds it, and a rollout runs with it."""
+    from intphys.dynamics.physics import ParticleSimulator
+
+    plain = small_simulator()
+    torch.manual_seed(0)
+    sim = ParticleSimulator.from_config({**plain.config, "boundary_features": True})
+    assert sim.node_in == plain.node_in + 6 and sim.network.node_encoder[0].in_features == sim.node_in
+    lo, hi = sim.bounds
+    pos = torch.stack([lo + torch.tensor([0.05, 0.5, 0.0]), (lo + hi) / 2])    # radius 0.1: half a radius off x-min
+    x = sim.node_features(torch.zeros(2, 3, 3), torch.zeros(2, dtype=torch.long), pos)
+    walls = x[:, -6:]
+    torch.testing.assert_close(walls[0, :3], torch.tensor([0.5, 1.0, 0.0]))    # x-min 0.5 radius, z on the floor
+    assert (walls[1] == 1.0).all()                                            # far from every wall
+    assert ParticleSimulator.from_config(plain.config).node_in == plain.node_in   # old configs: no feature
+    with pytest.raises(ValueError, match="positions"):
+        sim.node_features(torch.zeros(2, 3, 3), torch.zeros(2, dtype=torch.long))
+    pts, cls, shapes = scene()
+    assert torch.isfinite(rollout(sim.eval(), pts, cls, [shapes], horizon=3)).all()
