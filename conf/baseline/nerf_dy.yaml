@@ -6,7 +6,8 @@
 # (intphys/dynamics/nerf_dy/). Its rollouts are decoded on our read-out grid and thinned
 # to the start cloud's size per material, so they are scored in the same table as ours;
 # the start cloud, copy-last and the perception floor are our inferred clouds'.
-# Sized for the small scale on a CPU (about 5 minutes of training); scale it up by hand
+# Sized for the small scale on a CPU (600 autoencoder steps took 17 min on FluidCubeShake on
+# the 2-core machine, docs/dynamics.md); scale it up by hand
 # for scale=paper (dynamics.nerf_dy.autoencoder.max_steps, latent, field.width).
 baseline:
   name: nerf_dy
