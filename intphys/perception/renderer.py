@@ -61,6 +61,16 @@ def composite(sigma: Tensor, rgb: Tensor, t: Tensor, far: Tensor, background: Te
             "trans_after": torch.exp(-torch.cumsum(tau, -1))}
 
 
+def stratified_samples(near: Tensor, far: Tensor, n: int, perturb: bool) -> Tensor:
+    """n sample distances per ray (..., n) at the centres of n equal bins of [near, far]
+    (...); ``perturb`` jitters each inside its bin."""
+    u = (torch.arange(n, device=near.device, dtype=near.dtype) + 0.5) / n
+    u = u.expand(*near.shape, n)
+    if perturb:
+        u = u + (torch.rand_like(u) - 0.5) / n
+    return near.unsqueeze(-1) + (far - near).unsqueeze(-1) * u
+
+
 def sample_pdf(bins: Tensor, weights: Tensor, n: int, deterministic: bool) -> Tensor:
     """Inverse-CDF samples: bins (..., S+1) edges, weights (..., S) -> (..., n) distances."""
     pdf = (weights + 1e-5) / (weights + 1e-5).sum(-1, keepdim=True)
@@ -139,11 +149,7 @@ class VolumeRenderer(nn.Module):
         if hull is not None:
             near, far, hit = hull.interval(origins, dirs, near, far, self.n_probe)
         S = self.n_samples
-        u = (torch.arange(S, device=origins.device, dtype=origins.dtype) + 0.5) / S
-        u = u.expand(*near.shape, S)
-        if perturb:
-            u = u + (torch.rand_like(u) - 0.5) / S
-        t = near.unsqueeze(-1) + (far - near).unsqueeze(-1) * u            # (B, R, S)
+        t = stratified_samples(near, far, S, perturb)                       # (B, R, S)
         sigma, rgb, evaluated = self._query(field, views, origins, dirs, t, hull, hit)
         out = composite(sigma, rgb, t, far, self.background, self.sigma_max)
         out["sigma"], out["evaluated"] = sigma, evaluated

@@ -11,7 +11,8 @@ from torch import nn
 
 from intphys.dynamics.nerf_dy.model import NerfDy, ViewEncoder, anchor_indices, render_latent, shape_actions
 from intphys.dynamics.nerf_dy.readout import (
-    EpisodeModel,
+    NerfDyPredictor,
+    Readout,
     choose_threshold,
     decode_cloud,
     match_counts,
@@ -104,11 +105,11 @@ def test_decode_reads_the_occupied_cells_with_the_fields_own_labels():
     model = NerfDy(tiny_config())
     model.field = BallField()
     grid = Grid((0.0, 0.0, 0.5), 1.0, 20)
-    pts, cls = decode_cloud(model, torch.zeros(8), grid, 0.9, classes=(1, 2))
+    pts, cls = decode_cloud(model, torch.zeros(8), Readout.of(grid), 0.9, classes=(1, 2))
     assert len(pts) > 0
     assert (np.linalg.norm(pts - [0, 0, 0.5], axis=1) < 0.2).all()
     assert (cls[pts[:, 0] < 0] == 1).all() and (cls[pts[:, 0] > 0] == 2).all()
-    only_one, cls1 = decode_cloud(model, torch.zeros(8), grid, 0.9, classes=(1,))
+    only_one, cls1 = decode_cloud(model, torch.zeros(8), Readout.of(grid), 0.9, classes=(1,))
     assert (cls1 == 1).all() and len(only_one) < len(pts)
 
 
@@ -133,13 +134,13 @@ def test_the_threshold_is_the_one_whose_clouds_match_the_particles():
     model.field = GradedBall(grid.voxel)
     pts = grid.points().numpy()
     truth = pts[np.linalg.norm(pts - [0, 0, 0.5], axis=1) < 0.2]          # the ball read at t = 0.5
-    best, scores = choose_threshold(model, [torch.zeros(8)], [(truth, np.ones(len(truth), np.uint8))], grid,
-                                    (1,), [0.9, 0.5, 0.2])
+    best, scores = choose_threshold(model, [torch.zeros(8)], [(truth, np.ones(len(truth), np.uint8))],
+                                    Readout.of(grid), (1,), [0.9, 0.5, 0.2])
     assert best == 0.5 and scores[0.5] < min(scores[0.9], scores[0.2])
     assert scores[0.5] < grid.voxel                                        # the same cells, up to the edge
     # A class the decoder never gives costs 1 m per frame.
-    _, missing = choose_threshold(model, [torch.zeros(8)], [(truth, np.full(len(truth), 2, np.uint8))], grid,
-                                  (2,), [0.5])
+    _, missing = choose_threshold(model, [torch.zeros(8)], [(truth, np.full(len(truth), 2, np.uint8))],
+                                  Readout.of(grid), (2,), [0.5])
     assert missing[0.5] == 1.0
 
 
@@ -147,8 +148,8 @@ def test_a_rollout_from_images_has_the_start_clouds_shape():
     torch.manual_seed(0)
     model = NerfDy(tiny_config()).eval()
     model.field = BallField()
-    bound = EpisodeModel(model, np.zeros((3, 16, 16, 3), np.uint8), np.tile(np.eye(4, dtype=np.float32), (3, 1, 1)),
-                         Grid((0.0, 0.0, 0.5), 1.0, 12), 0.9, (1, 2))
+    bound = NerfDyPredictor(model, Grid((0.0, 0.0, 0.5), 1.0, 12), 0.9, (1, 2)).bind(
+        np.zeros((3, 16, 16, 3), np.uint8), np.tile(np.eye(4, dtype=np.float32), (3, 1, 1)))
     init_p, init_c = np.zeros((6, 3), np.float32), np.array([1, 1, 1, 2, 2, 2])
     shapes = {"target_container": np.zeros((4, 5, 3), np.float32)}
     pred, info = nerf_dy_rollout(bound, init_p, init_c, shapes, 3)

@@ -33,7 +33,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from intphys.perception.field import PositionalEncoding, ResBlockFC
-from intphys.perception.renderer import composite
+from intphys.perception.renderer import composite, stratified_samples
 from intphys.shared.cameras import ray_box
 
 
@@ -102,11 +102,7 @@ def render_latent(field: LatentField, z: Tensor, origins: Tensor, dirs: Tensor, 
     0 = background = 1 - acc), sigma and trans_after (B, R, S) for the occupancy prior."""
     near, far, _ = ray_box(origins, dirs, lo, hi)
     S = int(n_samples)
-    u = (torch.arange(S, device=z.device, dtype=origins.dtype) + 0.5) / S
-    u = u.expand(*near.shape, S)
-    if perturb:
-        u = u + (torch.rand_like(u) - 0.5) / S
-    t = near.unsqueeze(-1) + (far - near).unsqueeze(-1) * u                      # (B, R, S)
+    t = stratified_samples(near, far, S, perturb)                               # (B, R, S)
     B, R = near.shape
     pts = (origins.unsqueeze(-2) + t.unsqueeze(-1) * dirs.unsqueeze(-2)).reshape(B, R * S, 3)
     sigma, logits, rgb = field(pts, z)

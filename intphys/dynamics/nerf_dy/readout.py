@@ -33,40 +33,54 @@ from intphys.shared.training import finite_or_raise
 log = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class Readout:
+    """The read-out grid's cell centres (G, 3), computed once, and its voxel (m)."""
+
+    points: torch.Tensor
+    voxel: float
+
+    @classmethod
+    def of(cls, grid: Grid) -> Readout:
+        return cls(grid.points(), grid.voxel)
+
+
 @torch.inference_mode()
-def grid_occupancy(model: NerfDy, z: torch.Tensor, grid: Grid, block: int = 65536) -> tuple[torch.Tensor, torch.Tensor]:
+def grid_occupancy(model: NerfDy, z: torch.Tensor, readout: Readout,
+                   block: int = 65536) -> tuple[torch.Tensor, torch.Tensor]:
     """The decoder of latent z (Z,) on every grid cell: one-voxel occupancy (G,) and the
     predicted class id (G,) (argmax of the class logits; 0, the background, never)."""
     sig, lab = [], []
-    for chunk in grid.points().split(block):
+    for chunk in readout.points.split(block):
         s, logits, _ = model.field(chunk[None], z[None])
         sig.append(s[0])
         lab.append(logits[0].argmax(-1) + 1)
     sigma = finite_or_raise(torch.cat(sig), "NeRF-dy decoded density")
-    return occupancy_from_density(sigma, grid.voxel), torch.cat(lab)
+    return occupancy_from_density(sigma, readout.voxel), torch.cat(lab)
 
 
-def decode_cloud(model: NerfDy, z: torch.Tensor, grid: Grid, threshold: float,
+def decode_cloud(model: NerfDy, z: torch.Tensor, readout: Readout, threshold: float,
                  classes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     """z (Z,) -> points (K, 3) float32 and class ids (K,) of the occupied grid cells whose
     predicted class is in ``classes``."""
-    occ, label = grid_occupancy(model, z, grid)
+    occ, label = grid_occupancy(model, z, readout)
     keep = (occ > threshold) & torch.isin(label, torch.tensor(classes))
-    return grid.points()[keep].numpy().astype(np.float32), label[keep].numpy().astype(np.uint8)
+    return readout.points[keep].numpy().astype(np.float32), label[keep].numpy().astype(np.uint8)
 
 
 @torch.inference_mode()
 def choose_threshold(model: NerfDy, latents: list[torch.Tensor], truths: list[tuple[np.ndarray, np.ndarray]],
-                     grid: Grid, classes: tuple[int, ...], candidates: list[float]) -> tuple[float, dict[float, float]]:
+                     readout: Readout, classes: tuple[int, ...],
+                     candidates: list[float]) -> tuple[float, dict[float, float]]:
     """The occupancy threshold whose decoded clouds of encoded frames lie closest to the
     simulator's particles (Chamfer, mean over frames and free classes; a frame whose
     class decodes empty costs 1 m). ``latents`` (Z,) and ``truths`` (particles (P, 3),
     class ids (P,)) per validation frame. Returns the threshold (the higher one on a tie)
     and the score of every candidate."""
-    pts = grid.points()
+    pts = readout.points
     scores = {float(t): [] for t in candidates}
     for z, (truth, truth_class) in zip(latents, truths):
-        occ, label = grid_occupancy(model, z, grid)
+        occ, label = grid_occupancy(model, z, readout)
         for t, values in scores.items():
             for c in classes:
                 q = torch.as_tensor(truth[truth_class == c])
@@ -112,40 +126,40 @@ class RolloutInfo:
     n_clamped: int = 0      # the evaluation's field for clamped points: NeRF-dy clamps none
 
 
-class EpisodeModel:
-    """NeRF-dy bound to one episode: the latent of its frame-0 images is the start state.
-
-    Args:
-        model: the trained networks (eval mode).
-        images0: (V, H, W, 3) uint8 images of frame 0; extrinsics: (V, 4, 4).
-        grid, threshold, classes: the read-out (the scene's grid, the scale's threshold, the free classes).
-    """
-
-    starts_from_images = True
-
-    def __init__(self, model: NerfDy, images0: np.ndarray, extrinsics: np.ndarray, grid: Grid, threshold: float,
-                 classes: tuple[int, ...]):
-        self.model, self.grid, self.threshold, self.classes = model, grid, float(threshold), tuple(classes)
-        with torch.inference_mode():
-            self.z0 = model.encode(torch.from_numpy(np.ascontiguousarray(images0))[None],
-                                   torch.as_tensor(extrinsics, dtype=torch.float32)[None])[0]
-        self.frame_stride = model.frame_stride
-
-
 class NerfDyPredictor:
-    """The trained model with its read-out, bound to an episode by ``for_episode``."""
+    """The trained model with its read-out (the scene's grid, the decoder's threshold, the
+    free classes), bound to an episode by ``bind`` / ``for_episode``."""
 
     starts_from_images = True
 
     def __init__(self, model: NerfDy, grid: Grid, threshold: float, classes: tuple[int, ...]):
-        self.model, self.grid, self.threshold, self.classes = model.eval(), grid, float(threshold), tuple(classes)
+        self.model, self.readout = model.eval(), Readout.of(grid)
+        self.threshold, self.classes = float(threshold), tuple(classes)
         self.frame_stride = model.frame_stride
+
+    def bind(self, images0: np.ndarray, extrinsics: np.ndarray) -> EpisodeModel:
+        """images0 (V, H, W, 3) uint8 of frame 0, extrinsics (V, 4, 4) -> the bound model."""
+        with torch.inference_mode():
+            z0 = self.model.encode(torch.from_numpy(np.ascontiguousarray(images0))[None],
+                                   torch.as_tensor(extrinsics, dtype=torch.float32)[None])[0]
+        return EpisodeModel(self, z0)
 
     def for_episode(self, path: str | Path) -> EpisodeModel:
         with open_episode(path) as f:
-            images0 = f["images"][0]
-            extrinsics = f["cameras/extrinsics"][()]
-        return EpisodeModel(self.model, images0, extrinsics, self.grid, self.threshold, self.classes)
+            return self.bind(f["images"][0], f["cameras/extrinsics"][()])
+
+
+@dataclass
+class EpisodeModel:
+    """NeRF-dy bound to one episode: the latent of its frame-0 images is the start state."""
+
+    predictor: NerfDyPredictor
+    z0: torch.Tensor
+    starts_from_images = True
+
+    @property
+    def frame_stride(self) -> int:
+        return self.predictor.frame_stride
 
 
 @torch.inference_mode()
@@ -155,11 +169,12 @@ def nerf_dy_rollout(bound: EpisodeModel, init_points, init_class, shape_points, 
     frame 0's images. Returns pred (H, N, 3) and a ``RolloutInfo``."""
     init_points = np.asarray(init_points, dtype=np.float32)
     init_class = np.asarray(init_class)
-    actions = bound.model.actions(shape_points, horizon)
+    p = bound.predictor
+    actions = p.model.actions(shape_points, horizon)
     z, prev, info, out = bound.z0, init_points, RolloutInfo(), []
     for k in range(horizon):
-        z = finite_or_raise(bound.model.step(z[None], actions[k][None])[0], f"NeRF-dy latent at step {k + 1}")
-        pts, cls = decode_cloud(bound.model, z, bound.grid, bound.threshold, bound.classes)
+        z = finite_or_raise(p.model.step(z[None], actions[k][None])[0], f"NeRF-dy latent at step {k + 1}")
+        pts, cls = decode_cloud(p.model, z, p.readout, p.threshold, p.classes)
         prev, missing = match_counts(pts, cls, init_class, prev)
         info.empty_decodes += missing
         out.append(prev)

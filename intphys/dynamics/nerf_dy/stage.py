@@ -20,15 +20,15 @@ import torch
 from omegaconf import DictConfig
 
 from intphys.dynamics.nerf_dy.model import NerfDy
-from intphys.dynamics.nerf_dy.readout import NerfDyPredictor, choose_threshold
-from intphys.dynamics.nerf_dy.train import AutoencoderModule, encode_episode, train_forward
+from intphys.dynamics.nerf_dy.readout import NerfDyPredictor, Readout, choose_threshold
+from intphys.dynamics.nerf_dy.train import AutoencoderModule, LatentEpisode, encode_episode, train_forward
 from intphys.perception.data import MultiViewDataModule
 from intphys.perception.stage import scene_box
 from intphys.points.stage import read_grid
 from intphys.shared.config import grid_voxel_m, n_views
 from intphys.shared.dataset import DatasetIndex, write_json_atomic
-from intphys.shared.episode import open_episode, read_episode
-from intphys.shared.materials import MATERIAL_OF_CLASS
+from intphys.shared.episode import open_episode
+from intphys.shared.materials import class_materials
 from intphys.shared.paths import dynamics_key
 from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint, save_fast_dev_run
 
@@ -51,7 +51,8 @@ def model_config(cfg: DictConfig, index: DatasetIndex) -> dict:
 
 
 def free_class_ids(classes: list[str], materials: list[str]) -> tuple[int, ...]:
-    return tuple(i for i, c in enumerate(classes) if MATERIAL_OF_CLASS.get(c) in materials)
+    """Dataset class ids of the free materials (what the decoder's clouds keep)."""
+    return tuple(i for i, kind in enumerate(class_materials(classes, materials)) if kind >= 0)
 
 
 def run(cfg: DictConfig) -> dict:
@@ -74,8 +75,7 @@ def run(cfg: DictConfig) -> dict:
     train_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("train")]
     val_eps = [encode_episode(model, p, list(index.shapes)) for p in index.episode_paths("val")]
     # Tiny datasets may lack val episodes: the threshold is then read on a training episode.
-    threshold, threshold_scores = readout_threshold(
-        model, cfg, index, index.episode_paths("val") or index.episode_paths("train")[:1], val_eps or train_eps[:1])
+    threshold, threshold_scores = readout_threshold(model, cfg, index, val_eps or train_eps[:1])
     model.config["threshold"] = threshold
     fwd = train_forward(model, train_eps, val_eps, steps=2 if fast else int(f.steps), horizon=int(f.horizon),
                         batch_size=int(f.batch_size), lr=float(f.lr), val_every=int(f.val_every), seed=int(cfg.seed),
@@ -134,19 +134,16 @@ def train_autoencoder(cfg: DictConfig, index: DatasetIndex, model: NerfDy, out_d
         "val_class_accuracy": metrics.get("val/class_accuracy")}
 
 
-def readout_threshold(model: NerfDy, cfg: DictConfig, index: DatasetIndex, paths, episodes) -> tuple[float, dict]:
+def readout_threshold(model: NerfDy, cfg: DictConfig, index: DatasetIndex,
+                      episodes: list[LatentEpisode]) -> tuple[float, dict]:
     """The decoder's occupancy threshold, chosen on the validation episodes' encoded frames
     (``readout.choose_threshold``; candidates ``dynamics.nerf_dy.threshold_candidates``).
     Its density is not our NeRF's: no visual hull trained it, so the scale's read-out
     threshold (0.9 at small scale) left whole frames without a fluid point."""
-    latents, truths = [], []
-    for path, e in zip(paths, episodes):
-        ep = read_episode(path, images=False, frame_stride=model.frame_stride)
-        for t in range(len(e.z)):
-            latents.append(e.z[t])
-            truths.append((ep.positions[t], ep.class_id))
+    latents = [z for e in episodes for z in e.z]
+    truths = [(pos, e.class_id) for e in episodes for pos in e.positions]
     classes = free_class_ids(list(index.classes), list(index.materials))
-    best, scores = choose_threshold(model, latents, truths, read_grid(cfg), classes,
+    best, scores = choose_threshold(model, latents, truths, Readout.of(read_grid(cfg)), classes,
                                     [float(t) for t in cfg.dynamics.nerf_dy.threshold_candidates])
     log.info("NeRF-dy read-out threshold %.2f (validation Chamfer of the decoded frames, m: %s)", best,
              ", ".join(f"{t:g}: {v:.4f}" for t, v in scores.items()))

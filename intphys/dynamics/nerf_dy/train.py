@@ -94,11 +94,15 @@ class AutoencoderModule(L.LightningModule):
 
 @dataclass
 class LatentEpisode:
-    """One episode in latent space: z (T_s, Z) of every frame at the stride, actions (T_s - 1, A)."""
+    """One episode in latent space: z (T_s, Z) of every frame at the stride, actions
+    (T_s - 1, A); and its simulator particles at those frames (T_s, P, 3) with their class
+    ids (P,), which the read-out threshold is chosen against (None when not read)."""
 
     name: str
     z: Tensor
     actions: Tensor
+    positions: np.ndarray | None = None
+    class_id: np.ndarray | None = None
 
 
 @torch.no_grad()
@@ -110,7 +114,8 @@ def encode_episode(model: NerfDy, path, shape_names: list[str], chunk: int = 8) 
     z = torch.cat([model.encode(images[a:a + chunk], E.expand(len(images[a:a + chunk]), -1, -1, -1))
                    for a in range(0, len(images), chunk)])
     actions = model.actions([ep.shapes[n]["points"] for n in shape_names], len(images) - 1)
-    return LatentEpisode(path.stem, finite_or_raise(z, f"NeRF-dy latents of {path}"), actions)
+    return LatentEpisode(path.stem, finite_or_raise(z, f"NeRF-dy latents of {path}"), actions, ep.positions,
+                         ep.class_id)
 
 
 def latent_rollout(model: NerfDy, z0: Tensor, actions: Tensor) -> Tensor:
@@ -175,7 +180,8 @@ def train_forward(model: NerfDy, train: list[LatentEpisode], val: list[LatentEpi
         opt.step()
         if step % val_every == 0 or step == steps:
             err = episode_error(model, check, scale)
-            curve.append({"step": step, "train_loss": float(loss.detach()), "val_error": err, "copy_last_error": copy_err})
+            curve.append({"step": step, "train_loss": float(loss.detach()), "val_error": err,
+                          "copy_last_error": copy_err})
             bar.set_postfix(val=f"{err:.3f}", copy_last=f"{copy_err:.3f}")
             if err < best[0]:
                 best = (err, step, copy.deepcopy(model.forward_model.state_dict()))
