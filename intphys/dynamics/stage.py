@@ -41,6 +41,7 @@ from intphys.dynamics.physics import ParticleSimulator, StepInfo
 from intphys.dynamics.probe import RolloutProbe
 from intphys.shared.config import check_observed_history, d_min_m, dynamics_epochs
 from intphys.shared.dataset import DatasetIndex, write_json_atomic
+from intphys.shared.locks import key_lock
 from intphys.shared.materials import class_materials
 from intphys.shared.paths import dynamics_key, existing_points_dir, radius_m
 from intphys.shared.pointsets import chamfer_distance, median_nearest_distance
@@ -211,6 +212,12 @@ def _run_dynamics(cfg: DictConfig) -> dict:
     clouds_dir = existing_points_dir(cfg) if source == "inferred" else None
     key = dynamics_key(cfg, clouds_dir.name if clouds_dir else "particles")
     out_dir = index.stage_dir(STAGE, key)
+    with key_lock(out_dir, f"dynamics {key}"):     # a job training the same model: wait, then reuse it
+        return _train_or_reuse(cfg, index, key, out_dir, clouds_dir)
+
+
+def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Path, clouds_dir: Path | None) -> dict:
+    source = cfg.dynamics.data.source
     summary_path = out_dir / "summary.json"
     fast = bool(cfg.trainer.fast_dev_run)
     if summary_path.exists() and not fast:

@@ -60,6 +60,12 @@ def _rollout_error(metrics: dict) -> list[str]:
             per = ", ".join(f"{k} {_f(x)}" for k, x in (v.get("chamfer") or {}).items())
             lines.append(f"| {m} | {s} | {v['episodes']} | {_f(v['chamfer_mean'])} | {_f(v['emd_mean'])} | "
                          f"{per} | {_f(v.get('time_per_step_s'), '.5f')} |")
+    for m, by in metrics["methods"].items():
+        held = {s: v["empty_decodes"] for s, v in by.items() if v.get("empty_decodes")}
+        if held:
+            lines += ["", f"{m}: decodes with no occupied voxel for a class, whose points were held from "
+                      "the step before (step x class, summed over episodes): "
+                      + ", ".join(f"{s} {n}" for s, n in held.items()) + "."]
     tol = metrics.get("tie_tolerance", 0.0)
     verdicts = ", ".join(f"{s}: {v}" for s, v in metrics.get("versus_copy_last", {}).items())
     return lines + ["", f"Learned against copy-last (mean Chamfer; a tie within {100 * tol:.0f} %): "

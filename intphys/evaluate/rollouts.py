@@ -34,6 +34,9 @@ class RolloutResult:
     pred: np.ndarray = field(repr=False)     # (H, N, 3)
     pred_class: np.ndarray = field(repr=False)
     max_speed_m_s: float = float("nan")      # fastest predicted point (nan without a frame time)
+    # (step, class) pairs a decoding predictor (NeRF-dy) found empty and held from the step
+    # before; None for predictors that do not decode.
+    empty_decodes: int | None = None
 
     @property
     def mean_chamfer(self) -> float:
@@ -84,7 +87,9 @@ def run_rollout(predict: Predictor, model, init_points: np.ndarray, init_class: 
     With the frame time ``dt`` (s) the result holds the fastest predicted point's speed."""
     t0 = time.perf_counter()
     out = predict(model, init_points, init_class, shape_points, horizon)
-    pred, clamped = (out[0], out[1].n_clamped) if isinstance(out, tuple) else (out, 0)
+    pred, info = out if isinstance(out, tuple) else (out, None)
+    clamped = info.n_clamped if info is not None else 0
+    empty_decodes = getattr(info, "empty_decodes", None)
     elapsed = time.perf_counter() - t0
     pred = pred.numpy() if isinstance(pred, torch.Tensor) else np.asarray(pred)
     finite = bool(np.isfinite(pred).all())
@@ -104,7 +109,7 @@ def run_rollout(predict: Predictor, model, init_points: np.ndarray, init_class: 
         path = np.concatenate([np.asarray(init_points, dtype=np.float64)[None], pred.astype(np.float64)])
         speed = float(np.linalg.norm(np.diff(path, axis=0), axis=-1).max() / dt)
     return RolloutResult({m: np.array(v) for m, v in ch.items()}, {m: np.array(v) for m, v in em.items()},
-                         elapsed, horizon, finite, int(clamped), pred, init_class, speed)
+                         elapsed, horizon, finite, int(clamped), pred, init_class, speed, empty_decodes)
 
 
 def hold_last(shape_points: dict[str, np.ndarray], frames: int) -> dict[str, np.ndarray]:

@@ -67,6 +67,8 @@ def aggregate(rs: list) -> dict:
     mats = sorted(rs[0].chamfer)
     out = {"episodes": len(rs), "finite": all(r.finite for r in rs), "clamped": sum(r.clamped for r in rs),
            "max_speed_m_s": max_speed(rs)}
+    if any(r.empty_decodes is not None for r in rs):
+        out["empty_decodes"] = sum(r.empty_decodes or 0 for r in rs)
     for metric in ("chamfer", "emd"):
         per_mat = {}
         for m in mats:

@@ -13,6 +13,8 @@ from __future__ import annotations
 from omegaconf import DictConfig
 
 from intphys.shared.config import fast_actions_config
+from intphys.shared.dataset import dataset_root
+from intphys.shared.locks import key_locks
 
 
 def datasets_of_run(cfg: DictConfig) -> list[DictConfig]:
@@ -29,7 +31,13 @@ def run(cfg: DictConfig) -> dict:
 def generate_isolated(cfgs: list[DictConfig]) -> list[dict]:
     """Generate (or finish) each dataset of ``cfgs``: Genesis in ``generate.workers``
     spawned processes, the analytic engine here; one summary per dataset. Raises if a
-    worker failed."""
+    worker failed. Another job generating one of the datasets is waited for (its finished
+    episodes are then reused)."""
+    with key_locks([dataset_root(c) for c in cfgs], "[generate]"):
+        return _generate(cfgs)
+
+
+def _generate(cfgs: list[DictConfig]) -> list[dict]:
     if cfgs[0].generate.engine != "genesis":
         from intphys.generate.episodes import generate_dataset
 

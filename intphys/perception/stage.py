@@ -28,6 +28,7 @@ from intphys.perception.encoder import EncoderWeightsError
 from intphys.perception.module import PerceptionModule
 from intphys.shared.config import grid_extent_m, grid_voxel_m
 from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
+from intphys.shared.locks import key_lock
 from intphys.shared.paths import perception_dir, perception_key
 from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint, save_fast_dev_run
 
@@ -85,6 +86,11 @@ def run(cfg: DictConfig) -> dict:
     index = DatasetIndex.from_config(cfg)
     key = perception_key(cfg)
     ckpt_dir = index.stage_dir("perception", key)
+    with key_lock(ckpt_dir, f"[perception] {key}"):   # a job training the same model: wait, then reuse it
+        return _train_or_reuse(cfg, index, key, ckpt_dir)
+
+
+def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, ckpt_dir: Path) -> dict:
     done = ckpt_dir / DONE
     if done.exists() and not cfg.trainer.fast_dev_run:
         summary = json.loads(done.read_text())

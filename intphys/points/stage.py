@@ -24,6 +24,7 @@ from intphys.points.quality import chamfer_by_class
 from intphys.shared.config import fps_ratio
 from intphys.shared.dataset import SPLIT_NAMES, DatasetIndex, write_json_atomic
 from intphys.shared.episode import read_episode
+from intphys.shared.locks import key_lock
 from intphys.shared.paths import perception_key, points_dir, points_key, readout_grid
 from intphys.shared.points_io import read_point_clouds, write_point_clouds
 from intphys.shared.training import resolve_accelerator
@@ -70,6 +71,11 @@ def _split_means(values: dict[str, dict[str, list[float]]]) -> dict[str, dict[st
 
 def run(cfg: DictConfig) -> dict:
     """Read labelled point clouds for every frame of every episode (all splits); Chamfer vs. particles."""
+    with key_lock(points_dir(cfg), f"[points] {points_key(cfg)}"):   # one job reads a key's clouds at a time
+        return _read_clouds(cfg)
+
+
+def _read_clouds(cfg: DictConfig) -> dict:
     index = DatasetIndex.from_config(cfg)
     encoder, field, ckpt = load_trained(cfg)
     device = "cuda" if resolve_accelerator(str(cfg.device)) == "gpu" else "cpu"

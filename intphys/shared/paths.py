@@ -120,8 +120,31 @@ def dynamics_key(cfg: DictConfig, source_key: str) -> str:
     """Key of a trained model: its config, delta, d_min, the epochs it trains for (the
     scene's when ``dynamics.epochs`` is null), its input clouds (``source_key``: the
     points key, or the generation key for the simulator's particles) and the seed."""
+    return _model_key(cfg, _hashed_dynamics(cfg), source_key)
+
+
+def _hashed_dynamics(cfg: DictConfig) -> dict:
     d = hashed_part(cfg.dynamics, KEYS_HASHED_ONLY_WHEN_SET)
     for name in KEYS_NOT_HASHED:
         d.pop(name, None)
-    return config_key(d, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
+    return d
+
+
+def _model_key(cfg: DictConfig, hashed: dict, source_key: str) -> str:
+    return config_key(hashed, radius_m(cfg), d_min_m(cfg.scenario), dynamics_epochs(cfg.dynamics, cfg.scenario),
                       source_key, cfg.seed) + fast_dev_run_suffix(cfg)
+
+
+# What only NeRF-dy's second phase (the forward model's training) and its read-out use:
+# the autoencoder's key leaves them out, so a sweep over them trains one autoencoder.
+NERF_DY_PHASE_TWO_KEYS = ("forward_training", "threshold_candidates")
+
+
+def autoencoder_key(cfg: DictConfig, source_key: str) -> str:
+    """Key of NeRF-dy's autoencoder (phase 1): ``dynamics_key`` without
+    ``NERF_DY_PHASE_TWO_KEYS``, prefixed ``autoencoder-``."""
+    d = _hashed_dynamics(cfg)
+    for name in NERF_DY_PHASE_TWO_KEYS:
+        d.get("nerf_dy", {}).pop(name, None)
+    return "autoencoder-" + _model_key(cfg, d, source_key)
+

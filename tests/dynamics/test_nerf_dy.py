@@ -1,5 +1,6 @@
 """The NeRF-dy baseline: its networks, actions, read-out, forward training and stage."""
 
+import copy
 import json
 from pathlib import Path
 
@@ -232,9 +233,10 @@ def test_the_stage_trains_saves_and_the_evaluation_scores_it(make_cfg, tmp_path)
 
 @pytest.mark.slow
 def test_an_interrupted_run_resumes_its_autoencoder_and_a_finished_one_is_reused(make_cfg):
-    """Two real autoencoder steps; the model files removed as if the run died in phase 2:
-    the rerun resumes from last.ckpt at its step budget (no step more) and still reports
-    its validation; a third run reuses the finished key."""
+    """Two real autoencoder steps; the files removed as if the run died at the end of
+    phase 1: the rerun resumes from last.ckpt at its step budget (no step more) and still
+    reports its validation; a third run reuses the finished key; a run that differs only
+    in the forward model's training reuses the autoencoder (its own folder and key)."""
     from intphys.dynamics.nerf_dy import stage as nerf_dy_stage
     from intphys.generate.synthetic import write_synthetic_dataset
 
@@ -244,11 +246,20 @@ def test_an_interrupted_run_resumes_its_autoencoder_and_a_finished_one_is_reused
                     "dynamics.nerf_dy.forward_training.horizon=2"])
     write_synthetic_dataset(cfg)
     first = nerf_dy_stage.run(cfg)
-    out = Path(first["checkpoint"]).parent
-    assert first["steps"] == 2 and (out / "last.ckpt").exists() and first["val_loss"] is not None
-    (out / "summary.json").unlink()
-    (out / nerf_dy_stage.MODEL_FILE).unlink()
+    out, ae_dir = Path(first["checkpoint"]).parent, Path(first["autoencoder_checkpoint"]).parent
+    assert ae_dir != out and ae_dir.name.startswith("autoencoder-")
+    assert first["steps"] == 2 and (ae_dir / "last.ckpt").exists() and first["val_loss"] is not None
+    assert not first.get("autoencoder_reused")
+    for done in (out / "summary.json", out / nerf_dy_stage.MODEL_FILE, ae_dir / nerf_dy_stage.AUTOENCODER_DONE):
+        done.unlink()
     again = nerf_dy_stage.run(cfg)
     assert again["steps"] == 2 and again["val_loss"] == pytest.approx(first["val_loss"], rel=1e-4)
-    assert (out / nerf_dy_stage.MODEL_FILE).exists()
+    assert (out / nerf_dy_stage.MODEL_FILE).exists() and (ae_dir / nerf_dy_stage.AUTOENCODER_DONE).exists()
     assert nerf_dy_stage.run(cfg) == again
+
+    other_cfg = copy.deepcopy(cfg)     # the same (analytic) dataset, another phase 2
+    other_cfg.dynamics.nerf_dy.forward_training.steps = 4
+    other = nerf_dy_stage.run(other_cfg)
+    assert Path(other["checkpoint"]).parent != out
+    assert other["autoencoder_reused"] and other["autoencoder_checkpoint"] == again["autoencoder_checkpoint"]
+    assert other["val_loss"] == pytest.approx(again["val_loss"], rel=1e-6)

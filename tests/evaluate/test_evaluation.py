@@ -97,6 +97,27 @@ def test_non_finite_or_escaping_prediction_is_flagged():
     assert r.finite and r.clamped > 0
 
 
+def test_empty_decodes_are_counted_per_split_and_reported(tmp_path):
+    # A decoding predictor (NeRF-dy's signature) that lost a class in 2 (step, class) pairs
+    # of each rollout: the count reaches the aggregate and the report; copy-last has none.
+    bounds = np.array([[-1, -1, -1], [1, 1, 1]], float)
+    truth = np.zeros((4, 5, 3), np.float32)
+    cls = np.ones(5, np.uint8)
+    decoding = lambda m, p, c, s, h: (torch.zeros((h, len(p), 3)), SimpleNamespace(n_clamped=0, empty_decodes=2))  # noqa: E731
+    plain = lambda m, p, c, s, h: copy_last.rollout(None, p, c, s, h)  # noqa: E731
+    r = run_rollout(decoding, None, truth[0], cls, {}, truth, cls, 3, {1: "fluid"}, 4, bounds)
+    base = run_rollout(plain, None, truth[0], cls, {}, truth, cls, 3, {1: "fluid"}, 4, bounds)
+    assert r.empty_decodes == 2 and base.empty_decodes is None
+    assert aggregate([r, r, r])["empty_decodes"] == 6
+    assert "empty_decodes" not in aggregate([base])
+    from intphys.evaluate.report import _rollout_error
+
+    metrics = {"methods": {"learned": {"test": aggregate([r, r])}, "copy_last": {"test": aggregate([base])}}}
+    text = "\n".join(_rollout_error(metrics))
+    assert "learned: decodes with no occupied voxel" in text and "test 4." in text
+    assert "copy_last: decodes" not in text
+
+
 def test_hold_last_extends_shapes():
     pts = {"pusher": np.arange(12, dtype=np.float32).reshape(2, 2, 3)}
     out = hold_last(pts, 5)["pusher"]

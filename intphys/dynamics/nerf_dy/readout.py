@@ -10,7 +10,8 @@ The evaluation compares clouds of a fixed size per material (the start cloud's),
 decoded frame is brought to the start cloud's per-class counts: FPS when it has more
 points, every point plus repeats (farthest first) when it has fewer. A class with no
 occupied voxel at a step keeps its points of the step before (counted in
-``RolloutInfo.empty_decodes`` and logged: the decoder lost that material).
+``RolloutInfo.empty_decodes``, logged, and reported per method and split in
+``metrics.json`` and the report: the decoder lost that material).
 
 Glossary: G grid points, K kept points, N start-cloud points, H horizon, Z latent size.
 """

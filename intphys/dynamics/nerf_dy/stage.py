@@ -1,10 +1,14 @@
 """``python run.py stage=dynamics baseline=nerf_dy``: train NeRF-dy; ``load`` it for the evaluation.
 
 Outputs, under ``<dataset>/dynamics/<key>/`` (the dynamics key with source ``images``):
-the autoencoder's Lightning checkpoints (``best.ckpt``, ``last.ckpt``: an interrupted
-run resumes there), ``nerf_dy.pt`` (the whole model: its config and weights),
-``forward_curve.csv`` (phase 2's validation curve) and ``summary.json``. A finished key
-is reused.
+``nerf_dy.pt`` (the whole model: its config and weights), ``forward_curve.csv`` (phase
+2's validation curve) and ``summary.json``. The autoencoder (phase 1) has a folder of its
+own, ``<dataset>/dynamics/autoencoder-<key>/`` (``paths.autoencoder_key``: the same key
+without the forward model's training and the read-out thresholds), with its Lightning
+checkpoints (``best.ckpt``, ``last.ckpt``: an interrupted run resumes there) and
+``autoencoder.json`` once it is done, so runs that differ only in phase 2 share one.
+Finished keys are reused; a job that needs a key another job is writing waits for it
+(``shared.locks``).
 """
 
 from __future__ import annotations
@@ -28,13 +32,15 @@ from intphys.points.stage import read_grid
 from intphys.shared.config import grid_voxel_m, n_views
 from intphys.shared.dataset import DatasetIndex, write_json_atomic
 from intphys.shared.episode import open_episode
+from intphys.shared.locks import key_lock
 from intphys.shared.materials import class_materials
-from intphys.shared.paths import dynamics_key
+from intphys.shared.paths import autoencoder_key, dynamics_key
 from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint, save_fast_dev_run
 
 log = logging.getLogger("intphys.dynamics")
 SOURCE_KEY = "images"
 MODEL_FILE = "nerf_dy.pt"
+AUTOENCODER_DONE = "autoencoder.json"
 
 
 def model_config(cfg: DictConfig, index: DatasetIndex) -> dict:
@@ -60,6 +66,11 @@ def run(cfg: DictConfig) -> dict:
     index = DatasetIndex.from_config(cfg)
     key = dynamics_key(cfg, SOURCE_KEY)
     out_dir = index.stage_dir("dynamics", key)
+    with key_lock(out_dir, f"NeRF-dy {key}"):
+        return _train_or_reuse(cfg, index, key, out_dir)
+
+
+def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Path) -> dict:
     summary_path = out_dir / "summary.json"
     fast = bool(cfg.trainer.fast_dev_run)
     if summary_path.exists() and not fast:
@@ -68,7 +79,9 @@ def run(cfg: DictConfig) -> dict:
     n = cfg.dynamics.nerf_dy
     L.seed_everything(cfg.seed, workers=True)
     out_dir.mkdir(parents=True, exist_ok=True)
-    model, ae = train_autoencoder(cfg, index, NerfDy(model_config(cfg, index)), out_dir, fast)
+    ae_dir = index.stage_dir("dynamics", autoencoder_key(cfg, SOURCE_KEY))
+    with key_lock(ae_dir, f"NeRF-dy autoencoder {ae_dir.name}"):
+        model, ae = train_autoencoder(cfg, index, NerfDy(model_config(cfg, index)), ae_dir, fast)
 
     t1 = time.perf_counter()
     f = n.forward_training
@@ -106,7 +119,22 @@ def run(cfg: DictConfig) -> dict:
 def train_autoencoder(cfg: DictConfig, index: DatasetIndex, model: NerfDy, out_dir: Path,
                       fast: bool) -> tuple[NerfDy, dict]:
     """Phase 1 with Lightning (checkpoints and resume in ``out_dir``); returns the model at
-    its best validation loss (eval mode) and the summary's autoencoder entries."""
+    its best validation loss (eval mode) and the summary's autoencoder entries. A finished
+    autoencoder (``autoencoder.json`` in ``out_dir``) is loaded, not trained again."""
+    done = out_dir / AUTOENCODER_DONE
+    if done.exists() and not fast:
+        ae = json.loads(done.read_text())
+        state = load_checkpoint(ae["autoencoder_checkpoint"])["state_dict"]
+        model.load_state_dict({k.removeprefix("model."): v for k, v in state.items() if k.startswith("model.")})
+        log.info("NeRF-dy autoencoder reused: %s", ae["autoencoder_checkpoint"])
+        return model.eval(), {**ae, "autoencoder_reused": True}
+    ae_summary = _fit_autoencoder(cfg, index, model, out_dir, fast)
+    if not fast:
+        write_json_atomic(done, ae_summary)
+    return model.eval(), ae_summary
+
+
+def _fit_autoencoder(cfg: DictConfig, index: DatasetIndex, model: NerfDy, out_dir: Path, fast: bool) -> dict:
     n = cfg.dynamics.nerf_dy
     ae = n.autoencoder
     dm = MultiViewDataModule(index, frames_per_batch=int(ae.frames_per_batch), rays_per_frame=int(ae.rays_per_frame),
@@ -128,7 +156,7 @@ def train_autoencoder(cfg: DictConfig, index: DatasetIndex, model: NerfDy, out_d
     module.load_state_dict(load_checkpoint(best)["state_dict"])
     if "val/loss" not in metrics and not fast:     # resumed at its step budget: nothing was validated
         metrics = {k: float(v) for k, v in trainer.validate(module, datamodule=dm, verbose=False)[0].items()}
-    return module.model.eval(), {
+    return {
         "autoencoder_checkpoint": best, "autoencoder_time_s": took, "steps": trainer.global_step,
         "epochs": trainer.current_epoch, "val_loss": metrics.get("val/loss"), "val_psnr": metrics.get("val/psnr"),
         "val_class_accuracy": metrics.get("val/class_accuracy")}
