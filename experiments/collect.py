@@ -1,12 +1,16 @@
 """Collect a Hydra multirun into its tables and plots: mean +- std over seeds.
 
-    python -m experiments.collect multirun/paper_table/small/2026-12-16_10-00-00 [--out DIR]
+    python -m experiments.collect multirun/paper_table/small/2026-12-16_10-00-00 [more folders] [--out DIR]
+
+Several folders (parts of one sweep run as separate multiruns, e.g. one per ablation on
+different machines) are collected into one table.
 
 Reads every finished job's ``eval/metrics.json`` and ``.hydra/overrides.yaml``. Jobs that
 differ only in ``seed`` are one group; each (group, method, split) row gives the mean and
 the standard deviation over its seeds (``n``) of the rollout Chamfer, the late-third
 Chamfer, the motion ratio per material, the scene quantities' last-frame error and the
-learned model's run time per step. Writes, under ``--out`` (default: the multirun folder):
+learned model's run time per step. Writes, under ``--out`` (default: the multirun folder;
+required for several):
 
 - ``table.md`` / ``table.csv``: the grouped rows (what experiments/README.md shows);
 - ``jobs.csv``: one row per job, method and split (the numbers the means come from);
@@ -177,15 +181,24 @@ def late_chamfer_plot(groups: list[dict], scenario: str, path: Path) -> None:
     plt.close(fig)
 
 
+def load_sweeps(roots: list[Path]) -> list[dict]:
+    """``load_jobs`` of each folder; with several, a job is named ``<folder>/<job>``."""
+    if len(roots) == 1:
+        return load_jobs(roots[0])
+    return [{**j, "job": f"{root.name}/{j['job']}"} for root in roots for j in load_jobs(root)]
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("multirun_dir", type=Path)
+    ap.add_argument("multirun_dirs", type=Path, nargs="+", metavar="multirun_dir")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    out = args.out or args.multirun_dir
-    jobs = load_jobs(args.multirun_dir)
+    if args.out is None and len(args.multirun_dirs) > 1:
+        ap.error("--out is required with several multirun folders")
+    out = args.out or args.multirun_dirs[0]
+    jobs = load_sweeps(args.multirun_dirs)
     if not jobs:
-        raise SystemExit(f"no finished jobs (*/eval/metrics.json) under {args.multirun_dir}")
+        raise SystemExit(f"no finished jobs (*/eval/metrics.json) under {' '.join(map(str, args.multirun_dirs))}")
     out.mkdir(parents=True, exist_ok=True)
     rows = job_rows(jobs)
     groups = group_rows(rows)
