@@ -8,7 +8,8 @@ start together), two jobs would train the same model into the same folder at the
 time and overwrite each other's checkpoints. ``key_lock`` makes the second job wait until
 the first is done; it then finds the finished result and reuses it.
 
-The lock is ``fcntl.flock`` on ``<folder>/.lock``: advisory (only this code honours it),
+The lock is ``fcntl.flock`` on ``.<key>.lock`` beside the key's folder (so taking it
+creates no empty result folder that a later stage could take for a finished one): advisory (only this code honours it),
 released by the kernel when the holder exits, crashes included, so a killed job leaves no
 stale lock behind (its partial work is then resumed by whoever takes the lock next). On a
 cluster the cache must sit on a file system whose locks reach every node (local disk,
@@ -27,7 +28,12 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 log = logging.getLogger("intphys")
-LOCK_FILE = ".lock"
+
+
+def lock_path(folder: str | Path) -> Path:
+    """The lock file of a key folder: ``<parent>/.<name>.lock``."""
+    folder = Path(folder)
+    return folder.parent / f".{folder.name}.lock"
 
 
 def locks_enabled() -> bool:
@@ -47,15 +53,16 @@ def launcher_rank() -> int:
 
 @contextmanager
 def key_lock(folder: str | Path, what: str) -> Iterator[None]:
-    """Hold the exclusive lock of ``folder`` (created if missing) for the ``with`` block;
-    wait, saying so, while another process (or another open of the file) holds it.
-    ``what`` names the result in the log (e.g. ``"perception 2b1812c10894"``)."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    """Hold the exclusive lock of ``folder`` (``lock_path``; its parent is created if
+    missing, the folder is not) for the ``with`` block; wait, saying so, while another
+    process (or another open of the file) holds it. ``what`` names the result in the log
+    (e.g. ``"perception 2b1812c10894"``)."""
+    path = lock_path(folder)
     if not locks_enabled() or launcher_rank() > 0:
         yield
         return
-    with open(folder / LOCK_FILE, "a+") as fh:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as fh:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

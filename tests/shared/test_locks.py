@@ -41,6 +41,13 @@ def test_a_second_holder_waits_until_the_first_lets_go(tmp_path):
     assert second and second[0] >= released_at
 
 
+def test_taking_a_lock_creates_no_result_folder(tmp_path):
+    with key_lock(tmp_path / "models" / "abc123", "test"):
+        pass
+    assert not (tmp_path / "models" / "abc123").exists()
+    assert (tmp_path / "models" / ".abc123.lock").exists()
+
+
 def test_different_keys_do_not_wait_on_each_other(tmp_path):
     release, first = threading.Event(), []
     a = hold_in_thread(tmp_path / "one", release, first)
