@@ -235,6 +235,10 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
         from lightning.pytorch.callbacks import Timer
         extra.append(Timer(duration={"seconds": float(cfg.dynamics.max_time_s)}, interval="step"))
     out_dir.mkdir(parents=True, exist_ok=True)
+    short = epoch_cap_warning(cfg.dynamics.get("max_steps"), dynamics_epochs(cfg.dynamics, cfg.scenario),
+                              batches_per_epoch(len(dm.train_dataloader()), cfg.trainer.get("limit_train_batches")))
+    if short and not fast:
+        log.warning(short)
     trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=dynamics_epochs(cfg.dynamics, cfg.scenario),
                            monitor=cfg.dynamics.get("checkpoint_metric", "val/loss"),
                            max_steps=int(cfg.dynamics.get("max_steps") or -1), extra_callbacks=extra)
@@ -261,6 +265,28 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
     log.info("dynamics test rollouts: Chamfer %.5f vs copy-last %.5f", summary["test_chamfer"],
              summary["copy_last_chamfer"])
     return summary
+
+
+def batches_per_epoch(n_batches: int, limit) -> int:
+    """The training batches Lightning runs an epoch: all ``n_batches``, or ``trainer.limit_train_batches``
+    of them (an int: a count; a float: a share)."""
+    if limit is None:
+        return n_batches
+    return min(n_batches, int(limit)) if isinstance(limit, int) else int(n_batches * float(limit))
+
+
+def epoch_cap_warning(max_steps: int | None, epochs: int, batches_per_epoch: int) -> str | None:
+    """What to tell the user when the epoch cap ends training before the step budget (few
+    windows per epoch, e.g. whole-episode windows): the model then trains fewer steps than
+    ``dynamics.max_steps`` says. None when the budget is reached first (or there is none)."""
+    if not max_steps or max_steps <= 0 or batches_per_epoch <= 0:
+        return None
+    reachable = epochs * batches_per_epoch
+    if reachable >= max_steps:
+        return None
+    return (f"dynamics.max_steps={max_steps} will not be reached: dynamics.epochs={epochs} x "
+            f"{batches_per_epoch} batches an epoch ends training at step {reachable}; raise dynamics.epochs "
+            f"to at least {-(-max_steps // batches_per_epoch)} to train the whole budget")
 
 
 def check_against_copy_last(model: ParticleSimulator, dm: PointCloudDataModule, horizon: int | None) -> dict:

@@ -99,6 +99,21 @@ def test_step_budget_stops_training_and_rollout_score_picks_the_checkpoint(synth
     assert float(monitor["best_model_score"]) == pytest.approx(min(late), rel=1e-5)
 
 
+def test_an_epoch_cap_below_the_step_budget_is_said_at_start(synthetic, caplog):
+    assert stage.epoch_cap_warning(840, 200, 3).startswith("dynamics.max_steps=840 will not be reached")
+    assert "at step 600" in stage.epoch_cap_warning(840, 200, 3) and "at least 280" in stage.epoch_cap_warning(840, 200, 3)
+    assert stage.epoch_cap_warning(840, 200, 5) is None and stage.epoch_cap_warning(None, 1, 1) is None
+    assert stage.batches_per_epoch(10, None) == 10 and stage.batches_per_epoch(10, 3) == 3
+    assert stage.batches_per_epoch(10, 0.5) == 5
+    cfg = synthetic("granular_push", ["baseline=gt_particles", "dynamics.epochs=2", "dynamics.max_steps=7",
+                                      "+trainer.limit_train_batches=3"])
+    with caplog.at_level("WARNING", logger="intphys.dynamics"):
+        summary = stage.run(cfg)
+    assert summary["steps"] == 6
+    assert any("dynamics.max_steps=7 will not be reached" in r.getMessage() and "at step 6" in r.getMessage()
+               for r in caplog.records)
+
+
 def test_nan_loss_is_reported_with_episode_and_frames(synthetic, monkeypatch):
     cfg = synthetic("fluid_pour", ["debug=fast"])
     real_build = stage.build_simulator
