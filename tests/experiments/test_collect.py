@@ -71,15 +71,20 @@ def test_the_table_csv_and_plots_are_written(tmp_path, capsys):
     assert "6 jobs" in capsys.readouterr().out
 
 
+def read_csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
 def test_several_multirun_folders_are_one_table(tmp_path):
     # The grid's two settings run as two multiruns (Hydra numbers both from 0).
     for i, (seed, late) in enumerate([(0, 0.01), (1, 0.02), (2, 0.03)]):
         fake_job(tmp_path / "a", str(i), ["ablation=none", f"seed={seed}"], late, seed=seed)
         fake_job(tmp_path / "b", str(i), ["ablation=no_spacing", f"seed={seed}"], 0.05, seed=seed)
     main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "out")])
-    groups = {g["setting"]: g for g in csv.DictReader(open(tmp_path / "out" / "table.csv")) if g["method"] == "learned"}
+    groups = {g["setting"]: g for g in read_csv(tmp_path / "out" / "table.csv") if g["method"] == "learned"}
     assert set(groups) == {"ablation=none", "ablation=no_spacing"} and groups["ablation=none"]["n"] == "3"
-    jobs = {r["job"] for r in csv.DictReader(open(tmp_path / "out" / "jobs.csv"))}
+    jobs = {r["job"] for r in read_csv(tmp_path / "out" / "jobs.csv")}
     assert jobs == {f"{d}/{i}" for d in "ab" for i in range(3)}
     with pytest.raises(SystemExit):          # two folders and no --out: where would it write?
         main([str(tmp_path / "a"), str(tmp_path / "b")])
