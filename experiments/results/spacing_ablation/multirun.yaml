@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/${scenario.name}/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: /tmp/expwt/multirun/spacing_ablation/small/run1
+    dir: multirun/spacing_ablation/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra:job.num}
   launcher:
     _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
@@ -112,14 +112,14 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.sweep.dir=/tmp/expwt/multirun/spacing_ablation/small/run1
     - hydra.mode=MULTIRUN
     task:
     - experiment=spacing_ablation
+    - dynamics.num_threads=1
   job:
     name: cli
     chdir: false
-    override_dirname: experiment=spacing_ablation
+    override_dirname: dynamics.num_threads=1,experiment=spacing_ablation
     id: ???
     num: ???
     config_name: config
@@ -133,12 +133,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/expwt
+    cwd: /tmp/fresh_run
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /tmp/expwt/conf
+    - path: /tmp/fresh_run/conf
       schema: file
       provider: main
     - path: ''
@@ -155,6 +155,7 @@ hydra:
       trainer: default
       scale: small
       dynamics: dpi
+      dynamics/scheduler: cosine
       perception: pixelnerf
       scenario: granular_push
       hydra/env: default
@@ -193,6 +194,11 @@ scenario:
     thickness: 0.15
     speed_m_s: 0.15
   frame_dt: 0.0333333
+  settle_frames: 20
+  gt_particles:
+    burn_in: true
+    horizon: 3
+    global_context: true
   settings:
     env1:
       split: interpolate
@@ -222,6 +228,8 @@ scenario:
     - 0.0
     - 0.21
   fps_ratio: 0.1
+  fps_ratio_factor:
+    small: 4.0
   delta: 0.15
   d_min: 0.08
   bounds_m:
@@ -311,19 +319,27 @@ perception:
     num_workers: 0
   train:
     max_epochs: 5
-    max_steps: -1
+    max_steps: null
   readout:
     threshold: 0.9
     carve: true
     dilate_px: 1
     occluder_threshold: 0.99
     min_views: 2
+    min_neighbours: 0
     block: 65536
     frames_per_encode: 16
 dynamics:
+  scheduler:
+    _target_: torch.optim.lr_scheduler.CosineAnnealingLR
+    _partial_: true
+    T_max: ${dynamics.max_steps}
+    eta_min: 3.0e-05
   name: dpi
   n_history: 3
   shape_velocities: true
+  shape_pose: current
+  boundary_features: false
   gravity_prior: false
   frame_stride: 4
   network:
@@ -332,6 +348,9 @@ dynamics:
     hidden: 150
     encoder_layers: 3
     steps: 2
+    encoder_final_relu: true
+    layer_norm: false
+    global_context: false
   graph:
     delta_scale: 1.0
     scale_delta_factor: 2.0
@@ -364,11 +383,12 @@ dynamics:
     _target_: torch.optim.Adam
     _partial_: true
     lr: 0.0003
-  scheduler: null
   epochs: 200
-  max_time_s: 240
-  num_threads: 2
+  max_time_s: null
+  max_steps: 840
+  num_threads: 1
   eval_horizon: null
+  checkpoint_metric: val/loss
 scale:
   name: small
   trajectories_per_setting: 4
@@ -379,9 +399,7 @@ scale:
   substep_factor: 1.0
   shape_points: 384
   grid_resolution_factor: 0.6
-  fps_ratio_factor:
-    default: 8.0
-    fluid_cube_shake: 4.0
+  fps_ratio_factor: 8.0
   gt_max_particles: 300
 trainer:
   _target_: lightning.pytorch.Trainer
@@ -425,6 +443,7 @@ data_seed: 0
 device: cpu
 generate:
   engine: genesis
+  workers: auto
   settle_frames: 5
   max_retries: 2
   strict: false
@@ -451,11 +470,10 @@ eval:
   videos: true
   save_rollouts: true
   tie_tolerance: 0.01
-  bf16_rollouts: true
+  bf16_rollouts: auto
   stiff_cases:
   - long_horizon
   - fast_actions
   - dense_cloud
   - sparse_cloud
-  fast_actions_settings:
-  - env4
+  fast_actions_settings: null
