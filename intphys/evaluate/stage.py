@@ -170,6 +170,33 @@ class SplitOutcome:
     video: VideoInput | None = None
 
 
+@dataclass
+class EpisodeStart:
+    """What every method's rollout of one episode starts from."""
+
+    ep: Episode                        # at the model's stride
+    clouds: list | None                # the inferred clouds per frame (points, class ids), or None
+    points: np.ndarray                 # (N, 3) start cloud
+    class_id: np.ndarray               # (N,)
+    shapes: dict[str, np.ndarray]      # shape -> (T, M, 3)
+    horizon: int
+    model: object                      # the model, bound to this episode if it starts from images
+
+
+def episode_start(st: EvalSetup, path: Path) -> EpisodeStart | None:
+    """The start of a rollout of episode ``path``; None when its start cloud is empty."""
+    ep = read_episode(path, images=False, frame_stride=st.stride)
+    clouds = read_point_clouds(st.pts_dir / f"{path.stem}.h5")[0][::st.stride] if st.pts_dir else None
+    init_p, init_c = start_cloud(st.cfg, clouds, ep, st.free, path.stem)
+    if len(init_p) == 0:
+        return None
+    horizon = min(int(st.cfg.eval.horizon or ep.n_frames - 1), ep.n_frames - 1)
+    shapes = {n: ep.shapes[n]["points"] for n in st.index.shapes}
+    # A model that starts from images (NeRF-dy) is bound to this episode's frame 0.
+    model = st.model.for_episode(path) if hasattr(st.model, "for_episode") else st.model
+    return EpisodeStart(ep, clouds, init_p, init_c, shapes, horizon, model)
+
+
 def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
     """Roll every method out on the split's episodes and score them."""
     ev = st.cfg.eval
@@ -179,18 +206,12 @@ def evaluate_split(st: EvalSetup, split: str) -> SplitOutcome:
     perc = {m: [] for m in sorted(set(st.free.values()))}
     floors = []
     out = SplitOutcome({}, {}, None)
-    stride = st.stride
     for path in tqdm(paths, desc=f"evaluate {split}", unit="episode"):
-        ep = read_episode(path, images=False, frame_stride=stride)
-        name = path.stem
-        clouds = read_point_clouds(st.pts_dir / f"{name}.h5")[0][::stride] if st.pts_dir else None
-        init_p, init_c = start_cloud(st.cfg, clouds, ep, st.free, name)
-        if len(init_p) == 0:
+        start = episode_start(st, path)
+        if start is None:
             continue
-        horizon = min(int(ev.horizon or ep.n_frames - 1), ep.n_frames - 1)
-        shapes = {n: ep.shapes[n]["points"] for n in st.index.shapes}
-        # A model that starts from images (NeRF-dy) is bound to this episode's frame 0.
-        model = st.model.for_episode(path) if hasattr(st.model, "for_episode") else st.model
+        name, ep, clouds, horizon, model = path.stem, start.ep, start.clouds, start.horizon, start.model
+        init_p, init_c, shapes = start.points, start.class_id, start.shapes
         rollouts = {m: run_rollout(fn, model, init_p, init_c, shapes, ep.positions, ep.class_id, horizon,
                                    st.free, int(ev.emd_points), st.bounds, float(ep.attrs["dt"]))
                     for m, fn in st.methods.items()}
@@ -262,15 +283,23 @@ def model_stride(cfg: DictConfig, model) -> int:
     return stride
 
 
-def run(cfg: DictConfig) -> dict:
+def eval_setup(cfg: DictConfig) -> tuple[EvalSetup, dict]:
+    """The trained model of ``cfg`` with what every split's evaluation shares, and the
+    dynamics stage's summary (also for ``benchmarks/bench_rollouts.py``)."""
     index = DatasetIndex.from_config(cfg)
     dyn = dynamics_summary(cfg, index)
-    ev = cfg.eval
     model, methods = load_model(cfg, dyn["checkpoint"])
     st = EvalSetup(cfg, index, model, methods,
                    free_classes(index.classes, index.materials), resolve(list(cfg.scenario.get("quantities") or [])),
                    existing_points_dir(cfg) if cfg.dynamics.data.source == "inferred" else None,
                    np.array(index.meta["bounds_m"]), Path(cfg.paths.output_dir) / "eval", model_stride(cfg, model))
+    return st, dyn
+
+
+def run(cfg: DictConfig) -> dict:
+    ev = cfg.eval
+    st, dyn = eval_setup(cfg)
+    index = st.index
     st.out_dir.mkdir(parents=True, exist_ok=True)
     results = {m: {} for m in st.methods}
     perception_err, floors, videos = {}, {}, {}

@@ -56,7 +56,7 @@ def sweep_cache(tmp_path_factory) -> Path:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("experiment", sorted(TWO_JOBS))
-def test_a_two_job_multirun_of_each_experiment_runs_and_collects(experiment, sweep_cache, tmp_path):
+def test_a_two_job_multirun_of_each_experiment_runs_and_collects(experiment, sweep_cache, tmp_path, capsys):
     sweep = tmp_path / "sweep"
     args = [sys.executable, str(ROOT / "run.py"), "-m", f"experiment={experiment}", *FAST, *TWO_JOBS[experiment],
             f"paths.cache_dir={sweep_cache}", f"hydra.sweep.dir={sweep}"]
@@ -69,3 +69,11 @@ def test_a_two_job_multirun_of_each_experiment_runs_and_collects(experiment, swe
     collect([str(sweep)])
     table = (sweep / "table.md").read_text().splitlines()
     assert len(table) >= 2 + 2, table                  # at least the two jobs' learned rows
+    if experiment == "delta_ablation":                 # error against run time: the jobs' models timed again
+        from benchmarks import bench_rollouts
+
+        bench_rollouts.main([str(sweep), "--episodes", "1", "--repeats", "1"])
+        rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| sweep/")]
+        assert len(rows) == 2 and "ablation=delta_small" in rows[0] and "ablation=none" in rows[1]
+        assert all(" seed=0 |" in row for row in rows)
+        assert rows[0].endswith("| 1.00 |") and float(rows[1].split(" | ")[4]) > 0

@@ -1,0 +1,121 @@
+"""Error against run time for trained models: each job's rollout time per step, measured
+alone, next to the error its evaluation measured.
+
+    python -m benchmarks.bench_rollouts multirun/delta_ablation/small/<time> [more folders or job folders]
+        [--split test] [--episodes 2] [--repeats 5] [--threads 1]
+
+A multirun's evaluations time their rollouts while other jobs share the machine, so their
+"s / step" says as much about the neighbours as about the model. This benchmark reloads
+each finished job's model (``<job>/.hydra/config.yaml``: the same cache keys), rolls it
+out on the first ``--episodes`` episodes of ``--split`` from the evaluation's own start
+clouds, ``--repeats`` times each after one warm-up, and prints per job: its setting, the
+median time per model step (graph build, features and network: the whole rollout divided
+by its steps), the ratio to the first job's (the baseline, measured in the same process),
+and the late Chamfer and motion ratio of the job's ``eval/metrics.json``. Jobs are
+timed in turn, on one thread by default (what the evaluation gives each job on a busy
+machine; ``--threads`` to change it). The load average is printed with the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from experiments.collect import load_sweeps, setting_label
+from intphys.evaluate.stage import episode_start, eval_setup
+
+
+def job_folders(paths: list[Path]) -> list[Path]:
+    """Job folders (``<job>/eval/metrics.json``) in ``paths``: multirun folders or jobs."""
+    out = []
+    for p in paths:
+        if (p / "eval" / "metrics.json").exists():
+            out.append(p)
+        else:
+            out += [p / j["job"] for j in load_sweeps([p])]
+    return out
+
+
+def job_config(job: Path):
+    """The job's composed config, its Hydra-only paths filled in as the job had them: the
+    cache under the job's working directory (or ``INTPHYS_CACHE``), the output in the job."""
+    cfg = OmegaConf.load(job / ".hydra" / "config.yaml")
+    if OmegaConf.is_interpolation(cfg.paths, "cache_dir"):     # not set on the job's command line
+        cwd = OmegaConf.load(job / ".hydra" / "hydra.yaml").hydra.runtime.cwd
+        cfg.paths.cache_dir = os.environ.get("INTPHYS_CACHE", f"{cwd}/.cache/intphys")
+    cfg.paths.output_dir = str(job)
+    return cfg
+
+
+def time_job(job: Path, split: str, episodes: int, repeats: int) -> dict:
+    """Median seconds per model step of the job's ``learned`` rollouts (module docstring)."""
+    st, _ = eval_setup(job_config(job))
+    rollout = st.methods["learned"]
+    per_step = []
+    for path in st.index.episode_paths(split)[:episodes]:
+        start = episode_start(st, path)
+        if start is None:
+            continue
+        args = (start.model, start.points, start.class_id, start.shapes, start.horizon)
+        rollout(*args)                                  # warm-up: kernels compile per row count
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            rollout(*args)
+            per_step.append((time.perf_counter() - t0) / start.horizon)
+    if not per_step:
+        raise SystemExit(f"{job}: no episode of split {split!r} has a start cloud")
+    return {"step_s": statistics.median(per_step), "rollouts": len(per_step)}
+
+
+def job_errors(job: Path, split: str) -> dict:
+    """The late Chamfer (mean over materials) and motion ratio per material of the job's
+    learned rows on ``split``, as its evaluation wrote them."""
+    m = json.loads((job / "eval" / "metrics.json").read_text())["methods"]["learned"].get(split, {})
+    return {"late_chamfer": m.get("late_chamfer_mean"), "motion_ratio": m.get("motion_ratio") or {}}
+
+
+def table(rows: list[dict]) -> str:
+    base = rows[0]["step_s"]
+    lines = ["| job | setting | late Chamfer (m) | motion ratio | s / step (median) | x first |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        late = "-" if r["late_chamfer"] is None else f"{r['late_chamfer']:.4f}"
+        motion = ", ".join(f"{k} {v:.2f}" for k, v in r["motion_ratio"].items()) or "-"
+        lines.append(f"| {r['job']} | {r['setting']} | {late} | {motion} | {r['step_s']:.4f} | "
+                     f"{r['step_s'] / base:.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folders", type=Path, nargs="+", help="multirun folders or job folders")
+    ap.add_argument("--split", default="test")
+    ap.add_argument("--episodes", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    jobs = job_folders(args.folders)
+    if not jobs:
+        raise SystemExit("no finished jobs (<job>/eval/metrics.json) in " + " ".join(map(str, args.folders)))
+    rows = []
+    for job in jobs:
+        overrides = OmegaConf.load(job / ".hydra" / "overrides.yaml") if (job / ".hydra" / "overrides.yaml").exists() else []
+        parsed = dict(str(o).lstrip("+").split("=", 1) for o in overrides if "=" in str(o))
+        seed = parsed.get("seed", "0")
+        rows.append({"job": f"{job.parent.name}/{job.name}", "setting": f"{setting_label(parsed)} seed={seed}",
+                     **time_job(job, args.split, args.episodes, args.repeats), **job_errors(job, args.split)})
+    print(table(rows))
+    print(f"\n{args.split} split, {args.episodes} episodes x {args.repeats} rollouts per job, "
+          f"{args.threads} thread(s); load average {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
