@@ -8,10 +8,11 @@ start together), two jobs would train the same model into the same folder at the
 time and overwrite each other's checkpoints. ``key_lock`` makes the second job wait until
 the first is done; it then finds the finished result and reuses it.
 
-The lock is ``fcntl.flock`` on ``.<key>.lock`` beside the key's folder (so taking it
-creates no empty result folder that a later stage could take for a finished one): advisory (only this code honours it),
-released by the kernel when the holder exits, crashes included, so a killed job leaves no
-stale lock behind (its partial work is then resumed by whoever takes the lock next). On a
+The lock is ``fcntl.flock`` on ``.<key>.lock`` beside the key's folder, so taking it
+creates no empty result folder that a later stage could take for a finished one. It is
+advisory (only this code honours it) and released by the kernel when the holder exits,
+crashes included, so a killed job leaves no stale lock behind (its partial work is then
+resumed by whoever takes the lock next). On a
 cluster the cache must sit on a file system whose locks reach every node (local disk,
 NFSv4, Lustre and GPFS with locking on); ``INTPHYS_NO_LOCKS=1`` turns the locks off where
 they do not.
