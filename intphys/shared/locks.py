@@ -12,10 +12,9 @@ The lock is ``fcntl.flock`` on ``.<key>.lock`` beside the key's folder, so takin
 creates no empty result folder that a later stage could take for a finished one. It is
 advisory (only this code honours it) and released by the kernel when the holder exits,
 crashes included, so a killed job leaves no stale lock behind (its partial work is then
-resumed by whoever takes the lock next). On a
-cluster the cache must sit on a file system whose locks reach every node (local disk,
-NFSv4, Lustre and GPFS with locking on); ``INTPHYS_NO_LOCKS=1`` turns the locks off where
-they do not.
+resumed by whoever takes the lock next). On a cluster the cache must sit on a file
+system whose locks reach every node (local disk, NFSv4, Lustre and GPFS with locking
+on); ``INTPHYS_NO_LOCKS=1`` turns the locks off where they do not.
 """
 
 from __future__ import annotations
