@@ -28,7 +28,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-from experiments.collect import load_sweeps, setting_label
+from experiments.collect import job_overrides, load_sweeps, setting_label
 from intphys.evaluate.stage import episode_start, eval_setup
 
 
@@ -107,8 +107,7 @@ def main(argv=None) -> None:
         raise SystemExit("no finished jobs (<job>/eval/metrics.json) in " + " ".join(map(str, args.folders)))
     rows = []
     for job in jobs:
-        overrides = OmegaConf.load(job / ".hydra" / "overrides.yaml") if (job / ".hydra" / "overrides.yaml").exists() else []
-        parsed = dict(str(o).lstrip("+").split("=", 1) for o in overrides if "=" in str(o))
+        parsed = job_overrides(job)
         seed = parsed.get("seed", "0")
         rows.append({"job": f"{job.parent.name}/{job.name}", "setting": f"{setting_label(parsed)} seed={seed}",
                      **time_job(job, args.split, args.episodes, args.repeats), **job_errors(job, args.split)})

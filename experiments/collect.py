@@ -61,11 +61,15 @@ def load_jobs(root: Path) -> list[dict]:
     jobs = []
     for metrics_path in sorted(root.glob("*/eval/metrics.json"), key=_job_order):
         job = metrics_path.parent.parent
-        ov_path = job / ".hydra" / "overrides.yaml"
-        overrides = yaml.safe_load(ov_path.read_text()) if ov_path.exists() else []
-        parsed = dict(o.lstrip("+").split("=", 1) for o in overrides or [] if "=" in o)
-        jobs.append({"job": job.name, "overrides": parsed, "metrics": json.loads(metrics_path.read_text())})
+        jobs.append({"job": job.name, "overrides": job_overrides(job), "metrics": json.loads(metrics_path.read_text())})
     return jobs
+
+
+def job_overrides(job: Path) -> dict:
+    """A job's command-line overrides (``.hydra/overrides.yaml``) as key -> value."""
+    ov_path = job / ".hydra" / "overrides.yaml"
+    overrides = yaml.safe_load(ov_path.read_text()) if ov_path.exists() else []
+    return dict(o.lstrip("+").split("=", 1) for o in overrides or [] if "=" in o)
 
 
 def setting_label(overrides: dict) -> str:
