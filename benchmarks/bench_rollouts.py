@@ -2,7 +2,7 @@
 alone, next to the error its evaluation measured.
 
     python -m benchmarks.bench_rollouts multirun/delta_ablation/small/<time> [more folders or job folders]
-        [--split test] [--episodes 2] [--repeats 5] [--threads 1]
+        [--split test] [--episodes 2] [--repeats 5] [--threads 1] [--out DIR]
 
 A multirun's evaluations time their rollouts while other jobs share the machine, so their
 "s / step" says as much about the neighbours as about the model. This benchmark reloads
@@ -14,22 +14,31 @@ by its steps), the ratio to the first job's (the baseline, measured in the same 
 and the late Chamfer and motion ratio of the job's ``eval/metrics.json``. Jobs are
 timed in turn, on one thread by default (what the evaluation gives each job on a busy
 machine; ``--threads`` to change it). The load average is printed with the table.
+
+With ``--out DIR`` it also writes ``rollout_times.csv`` (one row per job) and, per scene,
+``error_vs_time_<scenario>.png``: late Chamfer against time per step, one point per setting
+(mean over its seeds, bars = min..max of the seeds), copy-last's late Chamfer as a line.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import statistics
 import time
 from pathlib import Path
 
-import torch
-from omegaconf import OmegaConf
+import matplotlib
 
-from experiments.collect import job_overrides, load_sweeps, setting_label
-from intphys.evaluate.stage import episode_start, eval_setup
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+from experiments.collect import job_overrides, load_sweeps, setting_label  # noqa: E402
+from intphys.evaluate.stage import episode_start, eval_setup  # noqa: E402
 
 
 def job_folders(paths: list[Path]) -> list[Path]:
@@ -75,10 +84,67 @@ def time_job(job: Path, split: str, episodes: int, repeats: int) -> dict:
 
 
 def job_errors(job: Path, split: str) -> dict:
-    """The late Chamfer (mean over materials) and motion ratio per material of the job's
-    learned rows on ``split``, as its evaluation wrote them."""
-    m = json.loads((job / "eval" / "metrics.json").read_text())["methods"]["learned"].get(split, {})
-    return {"late_chamfer": m.get("late_chamfer_mean"), "motion_ratio": m.get("motion_ratio") or {}}
+    """The scene, the late Chamfer (mean over materials) and motion ratio per material of the
+    job's learned rows on ``split``, and copy-last's late Chamfer, as its evaluation wrote them."""
+    metrics = json.loads((job / "eval" / "metrics.json").read_text())
+    m = metrics["methods"]["learned"].get(split, {})
+    copy_last = metrics["methods"].get("copy_last", {}).get(split, {})
+    return {"scenario": metrics.get("scenario", "?"), "late_chamfer": m.get("late_chamfer_mean"),
+            "motion_ratio": m.get("motion_ratio") or {}, "copy_last_late_chamfer": copy_last.get("late_chamfer_mean")}
+
+
+def by_setting(rows: list[dict]) -> dict[tuple[str, str], list[dict]]:
+    """Rows grouped by (scene, setting): the seeds of one setting together, in first-seen order."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["setting"]), []).append(r)
+    return groups
+
+
+def write_outputs(rows: list[dict], out: Path, split: str) -> list[Path]:
+    """``rollout_times.csv`` and one error-against-time figure per scene (module docstring)."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = [out / "rollout_times.csv"]
+    with open(written[0], "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["job", "scenario", "setting", "seed", "split", "step_s", "rollouts", "late_chamfer",
+                    "copy_last_late_chamfer", "motion_ratio"])
+        for r in rows:
+            w.writerow([r["job"], r["scenario"], r["setting"], r["seed"], split, f"{r['step_s']:.6f}", r["rollouts"],
+                        r["late_chamfer"], r["copy_last_late_chamfer"],
+                        " ".join(f"{k}={v:.3f}" for k, v in r["motion_ratio"].items())])
+    groups = by_setting(rows)
+    for scenario in dict.fromkeys(s for s, _ in groups):
+        written.append(out / f"error_vs_time_{scenario}.png")
+        error_vs_time_plot({k[1]: rs for k, rs in groups.items() if k[0] == scenario}, f"{scenario}: error against "
+                           "run time", split, written[-1])
+    return written
+
+
+def error_vs_time_plot(settings: dict[str, list[dict]], title: str, split: str, path: Path) -> None:
+    """One point per setting: the median step time of its jobs (ms) against their mean late
+    Chamfer, bars from the lowest to the highest seed; copy-last's mean as a dashed line."""
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    copy_last = []
+    for setting, rs in settings.items():
+        errs = [r["late_chamfer"] for r in rs if r["late_chamfer"] is not None]
+        if not errs:
+            continue
+        t = statistics.median(r["step_s"] for r in rs) * 1e3
+        mean = statistics.fmean(errs)
+        ax.errorbar([t], [mean], yerr=[[mean - min(errs)], [max(errs) - mean]], fmt="o", capsize=3)
+        ax.annotate(f"{setting} (n={len(errs)})", (t, mean), fontsize=7, xytext=(4, 3), textcoords="offset points")
+        copy_last += [r["copy_last_late_chamfer"] for r in rs if r["copy_last_late_chamfer"] is not None]
+    if copy_last:
+        ax.axhline(statistics.fmean(copy_last), color="grey", ls="--", lw=1)
+        ax.text(ax.get_xlim()[0], statistics.fmean(copy_last), " copy-last", fontsize=7, va="bottom", color="grey")
+    ax.set_xlabel("rollout time per model step, alone (ms)")
+    ax.set_ylabel(f"late-third Chamfer, {split} (m)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def table(rows: list[dict]) -> str:
@@ -88,7 +154,7 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         late = "-" if r["late_chamfer"] is None else f"{r['late_chamfer']:.4f}"
         motion = ", ".join(f"{k} {v:.2f}" for k, v in r["motion_ratio"].items()) or "-"
-        lines.append(f"| {r['job']} | {r['setting']} | {late} | {motion} | {r['step_s']:.4f} | "
+        lines.append(f"| {r['job']} | {r['setting']} seed={r['seed']} | {late} | {motion} | {r['step_s']:.4f} | "
                      f"{r['step_s'] / base:.2f} |")
     return "\n".join(lines)
 
@@ -100,6 +166,7 @@ def main(argv=None) -> None:
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=None, help="also write rollout_times.csv and the figures here")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     jobs = job_folders(args.folders)
@@ -109,11 +176,13 @@ def main(argv=None) -> None:
     for job in jobs:
         parsed = job_overrides(job)
         seed = parsed.get("seed", "0")
-        rows.append({"job": f"{job.parent.name}/{job.name}", "setting": f"{setting_label(parsed)} seed={seed}",
+        rows.append({"job": f"{job.parent.name}/{job.name}", "setting": setting_label(parsed), "seed": seed,
                      **time_job(job, args.split, args.episodes, args.repeats), **job_errors(job, args.split)})
     print(table(rows))
     print(f"\n{args.split} split, {args.episodes} episodes x {args.repeats} rollouts per job, "
           f"{args.threads} thread(s); load average {os.getloadavg()[0]:.2f}")
+    if args.out is not None:
+        print("wrote " + ", ".join(map(str, write_outputs(rows, args.out, args.split))))
 
 
 if __name__ == "__main__":

@@ -15,6 +15,8 @@ required for several):
 - ``table.md`` / ``table.csv``: the grouped rows (what experiments/README.md shows);
 - ``jobs.csv``: one row per job, method and split (the numbers the means come from);
 - ``late_chamfer_<scenario>.png``: late Chamfer per group and method, error bars = std;
+- ``motion_ratio_<scenario>.png``: the motion ratio per group, method and free material
+  (copy-last's is 0 and left out), error bars = std, the physics bars' band [0.6, 1.4] shaded;
 - ``tradeoff_<scenario>.png``: error against run time per step, one point per group and
   split (the engine's time per frame as a reference line).
 """
@@ -36,7 +38,7 @@ import yaml  # noqa: E402
 
 from experiments.results_table import SPLIT_ORDER  # noqa: E402
 from experiments.results_table import rows as run_rows  # noqa: E402
-from intphys.evaluate.plots import error_vs_runtime  # noqa: E402
+from intphys.evaluate.plots import MATERIAL_COLOURS, error_vs_runtime  # noqa: E402
 from intphys.shared.dataset import GENERATE_RUN_ONLY_KEYS  # noqa: E402
 from intphys.shared.paths import KEYS_NOT_HASHED  # noqa: E402
 
@@ -185,6 +187,42 @@ def late_chamfer_plot(groups: list[dict], scenario: str, path: Path) -> None:
     plt.close(fig)
 
 
+MOTION_BAND = (0.6, 1.4)        # the physics issue's bar on the learned motion ratio
+
+
+def motion_ratio_plot(groups: list[dict], scenario: str, path: Path) -> bool:
+    """Bars of the motion ratio (mean, std error bars) per setting, method and material, one
+    panel per split; 1 = moves as far as the simulator. False (nothing written) when no
+    learned row of ``scenario`` has a motion ratio."""
+    mine = [g for g in groups if g["scenario"] == scenario and not g["method"].startswith("copy_last")]
+    materials = sorted({k.split(".", 1)[1] for g in mine for k in g
+                        if k.startswith("motion_ratio.") and not k.endswith("_std") and g[k] is not None})
+    if not materials:
+        return False
+    splits = sorted(dict.fromkeys(g["split"] for g in mine), key=_split_rank)
+    fig, axes = plt.subplots(1, len(splits), figsize=(4.5 * len(splits), 3.8), dpi=100, squeeze=False)
+    width = 0.8 / len(materials)
+    for ax, split in zip(axes[0], splits):
+        gs = [g for g in mine if g["split"] == split]
+        ax.axhspan(*MOTION_BAND, color="C2", alpha=0.12, lw=0)
+        ax.axhline(1.0, color="C2", lw=1)
+        for i, mat in enumerate(materials):
+            key = f"motion_ratio.{mat}"
+            xs = [j + (i - (len(materials) - 1) / 2) * width for j in range(len(gs))]
+            ax.bar(xs, [g.get(key) or 0.0 for g in gs], width, yerr=[g.get(f"{key}_std") or 0.0 for g in gs],
+                   capsize=2, label=mat, color=MATERIAL_COLOURS.get(mat, f"C{i}"))
+        labels = [g["method"] if g["setting"] == "default" else f"{g['method']}\n{g['setting']}" for g in gs]
+        ax.set_xticks(range(len(gs)), labels, rotation=35, ha="right", fontsize=7)
+        ax.set_title(f"{scenario}, {split}")
+        ax.set_ylabel("motion ratio (1 = as the simulator)")
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return True
+
+
 def load_sweeps(roots: list[Path]) -> list[dict]:
     """``load_jobs`` of each folder; with several, a job is named ``<folder>/<job>``."""
     if len(roots) == 1:
@@ -214,6 +252,8 @@ def main(argv=None) -> None:
     for scenario in dict.fromkeys(g["scenario"] for g in groups):
         plots.append(out / f"late_chamfer_{scenario}.png")
         late_chamfer_plot(groups, scenario, plots[-1])
+        if motion_ratio_plot(groups, scenario, out / f"motion_ratio_{scenario}.png"):
+            plots.append(out / f"motion_ratio_{scenario}.png")
         learned = [g for g in groups if g["scenario"] == scenario and not g["method"].startswith("copy_last")
                    and g.get("time_per_step_s") and g.get("chamfer") is not None]
         if learned:

@@ -61,3 +61,28 @@ def test_generate_workers_quick_run_stores_the_same_episodes(capsys):
     bench_generate_workers.main(["--quick"])
     rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| ")][1:]
     assert [r[0] for r in rows] == ["| 1", "| 2"] and all(r[1] == "11" and r[4] == "yes |" for r in rows)
+
+
+def test_rollout_times_are_written_and_plotted_per_setting(tmp_path):
+    """``bench_rollouts --out``: one CSV row per job; one figure per scene, the seeds of a
+    setting drawn as one point (rows as ``main`` builds them, no model needed)."""
+    import csv
+
+    from benchmarks import bench_rollouts
+
+    def row(job, scenario, setting, seed, step_s, late):
+        return {"job": job, "scenario": scenario, "setting": setting, "seed": seed, "step_s": step_s, "rollouts": 5,
+                "late_chamfer": late, "copy_last_late_chamfer": 0.035, "motion_ratio": {"granular": 1.1}}
+
+    rows = [row("s/0", "granular_push", "default", 0, 0.010, 0.020), row("s/1", "granular_push", "default", 1, 0.012, 0.030),
+            row("s/2", "granular_push", "ablation=delta_large", 0, 0.017, 0.017), row("t/0", "fluid_pour", "default", 0, 0.02, None)]
+    written = bench_rollouts.write_outputs(rows, tmp_path / "out", "test")
+    assert [p.name for p in written] == ["rollout_times.csv", "error_vs_time_granular_push.png",
+                                         "error_vs_time_fluid_pour.png"]
+    with open(written[0]) as fh:
+        table = list(csv.DictReader(fh))
+    assert [r["job"] for r in table] == ["s/0", "s/1", "s/2", "t/0"]
+    assert table[1]["seed"] == "1" and float(table[1]["step_s"]) == 0.012 and table[0]["motion_ratio"] == "granular=1.100"
+    assert all(p.stat().st_size > 1000 for p in written[1:])
+    groups = bench_rollouts.by_setting(rows)
+    assert [len(g) for g in groups.values()] == [2, 1, 1]

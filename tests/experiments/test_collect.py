@@ -68,7 +68,17 @@ def test_the_table_csv_and_plots_are_written(tmp_path, capsys):
     assert len(list(csv.DictReader(open(out / "jobs.csv")))) == 12
     assert (out / "late_chamfer_granular_push.png").stat().st_size > 1000
     assert (out / "tradeoff_granular_push.png").stat().st_size > 1000
+    assert (out / "motion_ratio_granular_push.png").stat().st_size > 1000
     assert "6 jobs" in capsys.readouterr().out
+
+
+def test_no_motion_ratio_figure_without_a_learned_motion_ratio(tmp_path):
+    from experiments.collect import motion_ratio_plot
+
+    copy_only = [{"scenario": "granular_push", "setting": "default", "method": "copy_last (inferred start)",
+                  "split": "test", "motion_ratio.granular": 0.0}]
+    assert not motion_ratio_plot(copy_only, "granular_push", tmp_path / "m.png")
+    assert not (tmp_path / "m.png").exists()
 
 
 def read_csv(path):
