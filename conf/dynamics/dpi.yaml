@@ -70,6 +70,10 @@ optimizer:
 epochs: null
 max_time_s: null              # optional wall-clock cap on training (Lightning Timer): the model depends on the machine's speed
 max_steps: null               # optional cap on optimizer steps: the same model on any machine (null: epochs decide)
+# Exponential moving average of the weights (Lightning's EMAWeightAveraging), updated
+# every optimizer step: validation, the probe and the checkpoints see the averaged
+# weights. null: off (the weights of the last step).
+ema_decay: null
 num_threads: null             # torch CPU threads during the stage (null: torch's default)
 eval_horizon: null            # rollout length of the summary's test check (null: whole episode)
 # What best.ckpt is chosen by: val/loss (the training loss on validation windows), or

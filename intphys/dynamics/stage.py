@@ -230,7 +230,7 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
     vel_scale = normalisation_scale(index, dm, radius_m(cfg))
     d_min = spacing_threshold(cfg, dm)
     module = build_module(cfg, build_simulator(cfg, index, vel_scale), d_min)
-    extra = [rollout_probe(index, dm, out_dir)]
+    extra = [rollout_probe(index, dm, out_dir), *weight_averaging(cfg.dynamics.get("ema_decay"))]
     if cfg.dynamics.max_time_s:
         from lightning.pytorch.callbacks import Timer
         extra.append(Timer(duration={"seconds": float(cfg.dynamics.max_time_s)}, interval="step"))
@@ -265,6 +265,18 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
     log.info("dynamics test rollouts: Chamfer %.5f vs copy-last %.5f", summary["test_chamfer"],
              summary["copy_last_chamfer"])
     return summary
+
+
+def weight_averaging(decay) -> list:
+    """The EMA callback for ``dynamics.ema_decay`` (none when null). It comes after the
+    rollout probe in the callback list: Lightning calls the hooks in list order, so the
+    probe's ``on_validation_epoch_end`` still runs on the averaged weights, before the
+    callback swaps the current ones back."""
+    if decay is None:
+        return []
+    from lightning.pytorch.callbacks import EMAWeightAveraging
+
+    return [EMAWeightAveraging(decay=float(decay))]
 
 
 def batches_per_epoch(n_batches: int, limit) -> int:

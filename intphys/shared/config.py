@@ -300,6 +300,9 @@ def validate_dynamics(d: DictConfig) -> None:
     _optional_positive_int(d, "max_steps")
     _optional_positive_int(d, "num_threads")
     _optional_positive_int(d, "eval_horizon")
+    ema = _get(d, "ema_decay")
+    _require(ema is None or (isinstance(ema, (int, float)) and not isinstance(ema, bool) and 0 < ema < 1),
+             _path(d, "ema_decay"), ema, "a decay in (0, 1), or null (no weight averaging)")
     _one_of(d, "checkpoint_metric", CHECKPOINT_METRICS)
     if d.get("nerf_dy") is not None:
         validate_nerf_dy(d.nerf_dy)

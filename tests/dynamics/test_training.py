@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from omegaconf import open_dict
 
 from intphys.dynamics import stage
 from intphys.dynamics.copy_last import rollout as copy_last
@@ -112,6 +113,43 @@ def test_an_epoch_cap_below_the_step_budget_is_said_at_start(synthetic, caplog):
     assert summary["steps"] == 6
     assert any("dynamics.max_steps=7 will not be reached" in r.getMessage() and "at step 6" in r.getMessage()
                for r in caplog.records)
+
+
+def test_weight_averaging_saves_the_averaged_weights_and_keeps_old_keys(synthetic):
+    """``dynamics.ema_decay``: the checkpoints hold the averaged weights as their
+    ``state_dict`` (what the evaluation loads) and the last step's under
+    ``current_model_state``; null (the default) leaves every model key as it was."""
+    from intphys.shared.paths import dynamics_key
+
+    base = ["baseline=gt_particles", "dynamics.epochs=2", "dynamics.max_steps=6", "+trainer.limit_train_batches=3"]
+    plain = synthetic("granular_push", base)
+    cfg = synthetic("granular_push", [*base, "dynamics.ema_decay=0.5"])
+    assert dynamics_key(plain, "src") != dynamics_key(cfg, "src")
+    no_field = plain.copy()
+    with open_dict(no_field):
+        del no_field.dynamics["ema_decay"]
+    assert dynamics_key(plain, "src") == dynamics_key(no_field, "src")
+    assert [type(c).__name__ for c in stage.weight_averaging(0.5)] == ["EMAWeightAveraging"]
+    assert stage.weight_averaging(None) == []
+    summary = stage.run(cfg)
+    assert summary["steps"] == 6 and np.isfinite(summary["test_chamfer"])
+    last = torch.load(Path(summary["checkpoint"]).parent / "last.ckpt", map_location="cpu", weights_only=False)
+    averaged, current = last["state_dict"], last["current_model_state"]
+    assert averaged.keys() == current.keys()
+    assert any(not torch.equal(averaged[k], current[k]) for k in averaged if averaged[k].is_floating_point())
+    model = load_dynamics(str(Path(summary["checkpoint"]).parent / "last.ckpt"))
+    name, value = next((k, v) for k, v in averaged.items() if k.startswith("simulator.") and v.is_floating_point()
+                       and not torch.equal(v, current[k]))
+    assert torch.equal(model.state_dict()[name[len("simulator."):]], value)      # the averaged one, not the last
+
+
+def test_an_ema_decay_outside_0_1_fails_at_start(make_cfg):
+    from intphys.shared.config import ConfigError, validate_dynamics
+
+    for bad in (1.0, 0, -0.1, True):
+        cfg = make_cfg([f"dynamics.ema_decay={bad}"])
+        with pytest.raises(ConfigError, match=r"dynamics.ema_decay=.*allowed: a decay in \(0, 1\), or null"):
+            validate_dynamics(cfg.dynamics)
 
 
 def test_nan_loss_is_reported_with_episode_and_frames(synthetic, monkeypatch):
