@@ -111,11 +111,26 @@ def _mean_std(values: list[float]) -> tuple[float | None, float | None]:
     return mean, std
 
 
-def group_rows(rows: list[dict]) -> list[dict]:
-    """Rows of the same scene, setting, method and split averaged over their seeds:
-    each metric ``k`` becomes ``k`` (mean) and ``k_std`` (sample std; 0 for one seed)."""
-    groups: dict[tuple, list[dict]] = defaultdict(list)
+def unique_copy_last(rows: list[dict]) -> list[dict]:
+    """``rows`` without repeats of one copy-last row: two methods of a seed that start from
+    the same cloud (``gt_particles`` and ``gns`` from the same particle subset) give the same
+    copy-last numbers, one seed's, which must count once in its mean and ``n``."""
+    seen, out = set(), []
     for r in rows:
+        if r["method"].startswith("copy_last"):
+            key = (r["scenario"], r["setting"], r["method"], r["split"], r["seed"], r["chamfer"], r["late_chamfer"])
+            if key in seen:
+                continue
+            seen.add(key)
+        out.append(r)
+    return out
+
+
+def group_rows(rows: list[dict]) -> list[dict]:
+    """Rows of the same scene, setting, method and split averaged over their seeds (a
+    copy-last row repeated by another method of the same seed counted once): each metric ``k`` becomes ``k`` (mean) and ``k_std`` (sample std; 0 for one seed)."""
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in unique_copy_last(rows):
         groups[(r["scenario"], r["setting"], r["method"], r["split"])].append(r)
     skip = {"job", "scenario", "setting", "method", "split", "seed"}
     out = []

@@ -55,6 +55,22 @@ def test_seeds_are_averaged_into_mean_and_std(tmp_path):
     assert groups["ablation=none", "copy_last (inferred start)"]["motion_ratio.granular"] == 0.0
 
 
+def test_a_copy_last_row_shared_by_two_methods_of_a_seed_counts_once():
+    from experiments.collect import unique_copy_last
+
+    def row(method, seed, late):
+        return {"scenario": "granular_push", "setting": "default", "method": method, "split": "test",
+                "seed": seed, "chamfer": late / 2, "late_chamfer": late}
+
+    rows = [row("gt_particles", 0, 0.01), row("copy_last (particle start)", 0, 0.02),
+            row("gns", 0, 0.03), row("copy_last (particle start)", 0, 0.02),       # the same start as gt_particles
+            row("copy_last (particle start)", 1, 0.02),                            # another seed: kept
+            row("copy_last (particle start)", 0, 0.04)]                            # another start of seed 0: kept
+    assert [r["late_chamfer"] for r in unique_copy_last(rows)] == [0.01, 0.02, 0.03, 0.02, 0.04]
+    groups = {g["method"]: g for g in group_rows(rows)}
+    assert groups["copy_last (particle start)"]["n"] == 3 and groups["copy_last (particle start)"]["seeds"] == "0 1 0"
+
+
 def test_the_table_csv_and_plots_are_written(tmp_path, capsys):
     grid(tmp_path)
     main([str(tmp_path), "--out", str(tmp_path / "out")])
