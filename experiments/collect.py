@@ -128,7 +128,8 @@ def unique_copy_last(rows: list[dict]) -> list[dict]:
 
 def group_rows(rows: list[dict]) -> list[dict]:
     """Rows of the same scene, setting, method and split averaged over their seeds (a
-    copy-last row repeated by another method of the same seed counted once): each metric ``k`` becomes ``k`` (mean) and ``k_std`` (sample std; 0 for one seed)."""
+    copy-last row repeated by another method of the same seed counted once): each metric
+    ``k`` becomes ``k`` (mean) and ``k_std`` (sample std; 0 for one seed)."""
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in unique_copy_last(rows):
         groups[(r["scenario"], r["setting"], r["method"], r["split"])].append(r)
