@@ -17,7 +17,8 @@ machine; ``--threads`` to change it). The load average is printed with the table
 
 With ``--out DIR`` it also writes ``rollout_times.csv`` (one row per job) and, per scene,
 ``error_vs_time_<scenario>.png``: late Chamfer against time per step, one point per setting
-(mean over its seeds, bars = min..max of the seeds), copy-last's late Chamfer as a line.
+(mean over its seeds, bars = min..max of the seeds), copy-last's late Chamfer as a line
+(``intphys.evaluate.plots.error_vs_runtime``).
 """
 
 from __future__ import annotations
@@ -30,15 +31,12 @@ import statistics
 import time
 from pathlib import Path
 
-import matplotlib
+import torch
+from omegaconf import OmegaConf
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
-from omegaconf import OmegaConf  # noqa: E402
-
-from experiments.collect import job_overrides, load_sweeps, setting_label  # noqa: E402
-from intphys.evaluate.stage import episode_start, eval_setup  # noqa: E402
+from experiments.collect import job_overrides, load_sweeps, setting_label
+from intphys.evaluate.plots import error_vs_runtime
+from intphys.evaluate.stage import episode_start, eval_setup
 
 
 def job_folders(paths: list[Path]) -> list[Path]:
@@ -122,29 +120,17 @@ def write_outputs(rows: list[dict], out: Path, split: str) -> list[Path]:
 
 
 def error_vs_time_plot(settings: dict[str, list[dict]], title: str, split: str, path: Path) -> None:
-    """One point per setting: the median step time of its jobs (ms) against their mean late
+    """One point per setting: the median step time of its jobs against their mean late
     Chamfer, bars from the lowest to the highest seed; copy-last's mean as a dashed line."""
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-    copy_last = []
+    points, copy_last = [], []
     for setting, rs in settings.items():
         errs = [r["late_chamfer"] for r in rs if r["late_chamfer"] is not None]
-        if not errs:
-            continue
-        t = statistics.median(r["step_s"] for r in rs) * 1e3
-        mean = statistics.fmean(errs)
-        ax.errorbar([t], [mean], yerr=[[mean - min(errs)], [max(errs) - mean]], fmt="o", capsize=3)
-        ax.annotate(f"{setting} (n={len(errs)})", (t, mean), fontsize=7, xytext=(4, 3), textcoords="offset points")
-        copy_last += [r["copy_last_late_chamfer"] for r in rs if r["copy_last_late_chamfer"] is not None]
-    if copy_last:
-        ax.axhline(statistics.fmean(copy_last), color="grey", ls="--", lw=1)
-        ax.text(ax.get_xlim()[0], statistics.fmean(copy_last), " copy-last", fontsize=7, va="bottom", color="grey")
-    ax.set_xlabel("rollout time per model step, alone (ms)")
-    ax.set_ylabel(f"late-third Chamfer, {split} (m)")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+        if errs:
+            points.append({"label": f"{setting} (n={len(errs)})", "time_s": statistics.median(r["step_s"] for r in rs),
+                           "error": statistics.fmean(errs), "low": min(errs), "high": max(errs)})
+            copy_last += [r["copy_last_late_chamfer"] for r in rs if r["copy_last_late_chamfer"] is not None]
+    error_vs_runtime(points, title, path, ylabel=f"late-third Chamfer, {split} (m)",
+                     reference=("copy-last", statistics.fmean(copy_last)) if copy_last else None)
 
 
 def table(rows: list[dict]) -> str:

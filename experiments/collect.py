@@ -184,23 +184,32 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
-def late_chamfer_plot(groups: list[dict], scenario: str, path: Path) -> None:
-    """Bars of late Chamfer (mean, std error bars) per setting and method, one panel per split."""
-    mine = [g for g in groups if g["scenario"] == scenario and g.get("late_chamfer") is not None]
-    splits = sorted(dict.fromkeys(g["split"] for g in mine), key=_split_rank)
+def _panels_per_split(groups: list[dict], title: str, ylabel: str, path: Path, draw) -> None:
+    """One bar panel per split of ``groups`` (one scene's rows), labelled by method and
+    setting; ``draw(ax, rows)`` draws the bars of one split, one x slot per row."""
+    splits = sorted(dict.fromkeys(g["split"] for g in groups), key=_split_rank)
     fig, axes = plt.subplots(1, len(splits), figsize=(4.5 * len(splits), 3.8), dpi=100, squeeze=False)
     for ax, split in zip(axes[0], splits):
-        gs = [g for g in mine if g["split"] == split]
+        gs = [g for g in groups if g["split"] == split]
+        draw(ax, gs)
         labels = [g["method"] if g["setting"] == "default" else f"{g['method']}\n{g['setting']}" for g in gs]
-        ax.bar(range(len(gs)), [g["late_chamfer"] for g in gs], yerr=[g["late_chamfer_std"] for g in gs],
-               capsize=3, color=["0.6" if g["method"].startswith("copy_last") else "C0" for g in gs])
         ax.set_xticks(range(len(gs)), labels, rotation=35, ha="right", fontsize=7)
-        ax.set_title(f"{scenario}, {split}")
-        ax.set_ylabel("late-third Chamfer (m)")
+        ax.set_title(f"{title}, {split}")
+        ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def late_chamfer_plot(groups: list[dict], scenario: str, path: Path) -> None:
+    """Bars of late Chamfer (mean, std error bars) per setting and method, one panel per split."""
+    def draw(ax, gs):
+        ax.bar(range(len(gs)), [g["late_chamfer"] for g in gs], yerr=[g["late_chamfer_std"] for g in gs],
+               capsize=3, color=["0.6" if g["method"].startswith("copy_last") else "C0" for g in gs])
+
+    mine = [g for g in groups if g["scenario"] == scenario and g.get("late_chamfer") is not None]
+    _panels_per_split(mine, scenario, "late-third Chamfer (m)", path, draw)
 
 
 MOTION_BAND = (0.6, 1.4)        # the physics issue's bar on the learned motion ratio
@@ -215,11 +224,9 @@ def motion_ratio_plot(groups: list[dict], scenario: str, path: Path) -> bool:
                         if k.startswith("motion_ratio.") and not k.endswith("_std") and g[k] is not None})
     if not materials:
         return False
-    splits = sorted(dict.fromkeys(g["split"] for g in mine), key=_split_rank)
-    fig, axes = plt.subplots(1, len(splits), figsize=(4.5 * len(splits), 3.8), dpi=100, squeeze=False)
     width = 0.8 / len(materials)
-    for ax, split in zip(axes[0], splits):
-        gs = [g for g in mine if g["split"] == split]
+
+    def draw(ax, gs):
         ax.axhspan(*MOTION_BAND, color="C2", alpha=0.12, lw=0)
         ax.axhline(1.0, color="C2", lw=1)
         for i, mat in enumerate(materials):
@@ -227,15 +234,9 @@ def motion_ratio_plot(groups: list[dict], scenario: str, path: Path) -> bool:
             xs = [j + (i - (len(materials) - 1) / 2) * width for j in range(len(gs))]
             ax.bar(xs, [g.get(key) or 0.0 for g in gs], width, yerr=[g.get(f"{key}_std") or 0.0 for g in gs],
                    capsize=2, label=mat, color=MATERIAL_COLOURS.get(mat, f"C{i}"))
-        labels = [g["method"] if g["setting"] == "default" else f"{g['method']}\n{g['setting']}" for g in gs]
-        ax.set_xticks(range(len(gs)), labels, rotation=35, ha="right", fontsize=7)
-        ax.set_title(f"{scenario}, {split}")
-        ax.set_ylabel("motion ratio (1 = as the simulator)")
-        ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+
+    _panels_per_split(mine, scenario, "motion ratio (1 = as the simulator)", path, draw)
     return True
 
 

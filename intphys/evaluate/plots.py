@@ -44,21 +44,35 @@ def error_curves(curves: dict[str, np.ndarray], ylabel: str, title: str, path: P
     return _to_array(fig)
 
 
-def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: float | None = None) -> np.ndarray:
+def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: float | None = None,
+                     ylabel: str = "Chamfer distance to simulator particles (m)",
+                     reference: tuple[str, float] | None = None) -> np.ndarray:
     """Scatter of error (y) against run time per step (x, log): one point per method/setting.
 
-    ``points``: dicts with label, time_s, error."""
+    ``points``: dicts with label, time_s, error, and optionally low / high (an error bar
+    from low to high). ``reference``: (label, error) drawn as a dashed horizontal line
+    (copy-last's error, say)."""
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
     for p in points:
         t = max(p["time_s"], 1e-7)
-        ax.scatter([t], [p["error"]], s=36)
+        if "low" in p:
+            ax.errorbar([t], [p["error"]], yerr=[[p["error"] - p["low"]], [p["high"] - p["error"]]], fmt="o",
+                        capsize=3)
+        else:
+            ax.scatter([t], [p["error"]], s=36)
         ax.annotate(p["label"], (t, p["error"]), fontsize=7, xytext=(4, 3), textcoords="offset points")
     if engine_time:
         ax.axvline(engine_time, color="grey", ls="--", lw=1)
         ax.text(engine_time, ax.get_ylim()[1], " physics engine", fontsize=7, va="top", color="grey")
+    if reference is not None:
+        ax.axhline(reference[1], color="grey", ls="--", lw=1)
+        ax.text(ax.get_xlim()[0], reference[1], f" {reference[0]}", fontsize=7, va="bottom", color="grey")
     ax.set_xscale("log")
+    # Over less than a decade matplotlib labels the minor ticks too: small and slanted, they
+    # do not overlap.
+    ax.tick_params(axis="x", which="minor", labelsize=6, labelrotation=45)
     ax.set_xlabel("run time per rollout step (s, log scale)")
-    ax.set_ylabel("Chamfer distance to simulator particles (m)")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
