@@ -1,5 +1,5 @@
 # `make run`: set up, then the default job (stage=all, FluidPour, small scale, CPU).
-# `make test`: set up, then the test suite (what CI runs).
+# `make test`: set up, then the lint (ruff, rules in pyproject.toml) and the test suite (what CI runs).
 VENV ?= $(HOME)/.venvs/intphys
 PY := $(VENV)/bin/python
 export INTPHYS_VENV := $(VENV)
@@ -15,6 +15,7 @@ run: setup
 # worker (xdist_group marks). TEST_WORKERS=0 runs them in this process, one at a time.
 TEST_WORKERS ?= auto
 test: setup
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup $(ARGS)
 
 bench: setup

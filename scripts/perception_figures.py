@@ -46,7 +46,7 @@ def draw(cfg, out: Path, frame: int, split: str) -> Path:
     ax0.set_title(f"{paths[0].stem} frame {t}, view 0")
     ax0.axis("off")
     lo, hi = grid.origin, grid.origin + grid.extent
-    for k, (title, get) in enumerate((("simulator (cropped to the grid)", None), ("inferred (NeRF read-out)", None))):
+    for k, title in enumerate(("simulator (cropped to the grid)", "inferred (NeRF read-out)")):
         ax = fig.add_subplot(1, 3, k + 2, projection="3d")
         for c in range(1, len(classes)):
             if k == 0:

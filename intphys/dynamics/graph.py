@@ -134,7 +134,10 @@ def build_graph(free_pos: torch.Tensor, free_batch: torch.Tensor, shape_pos: tor
             recv += [r + f0]
             send += [torch.where(s < f1 - f0, s + f0, s - (f1 - f0) + N + s0)]
     dev = free_pos.device
-    cat = (lambda xs: torch.cat(xs) if xs else torch.zeros(0, dtype=torch.long, device=dev))
+
+    def cat(xs: list[torch.Tensor]) -> torch.Tensor:
+        return torch.cat(xs) if xs else torch.zeros(0, dtype=torch.long, device=dev)
+
     return Graph(recv=cat(recv), send=cat(send), n_free=N, n_shape=S)
 
 

@@ -84,7 +84,7 @@ class GenesisSetting:
                     rigid_options=gs.options.RigidOptions(enable_collision=spec.cubes is not None),
                     show_viewer=False)
         if p.material == "fluid":
-            opts["sph_options"] = gs.options.SPHOptions(particle_size=p.size, lower_bound=tuple(lo), 
+            opts["sph_options"] = gs.options.SPHOptions(particle_size=p.size, lower_bound=tuple(lo),
                                                         upper_bound=tuple(hi))
         else:
             gd = spec.solver["grid_density"]

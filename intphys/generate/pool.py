@@ -139,7 +139,7 @@ def generate_in_workers(cfgs: list[DictConfig], workers="auto", labels: list[str
                 dead = [w for w in pending if not procs[w].is_alive()]
                 if dead:   # killed (e.g. out of memory) without a word
                     raise RuntimeError(f"data generation failed: worker {dead[0]} exited with code "
-                                       f"{procs[dead[0]].exitcode} before it finished")
+                                       f"{procs[dead[0]].exitcode} before it finished") from None
                 continue
             kind, w = msg[0], msg[1]
             if kind == "episode":

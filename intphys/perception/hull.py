@@ -50,7 +50,7 @@ class MaskHull:
     E: Tensor
 
     @classmethod
-    def from_masks(cls, masks: Tensor, K: Tensor, E: Tensor, dilate_px: int = 1) -> "MaskHull":
+    def from_masks(cls, masks: Tensor, K: Tensor, E: Tensor, dilate_px: int = 1) -> MaskHull:
         """masks (B, V, H, W) class ids (0 = background)."""
         if masks.dim() != 4 or masks.shape[:2] != K.shape[:2]:
             raise ValueError(f"masks must be (B, V, H, W) matching K {tuple(K.shape)}, got {tuple(masks.shape)}")

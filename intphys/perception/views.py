@@ -35,7 +35,7 @@ class SourceViews:
     def n_views(self) -> int:
         return self.feats.shape[1]
 
-    def frame(self, b: int) -> "SourceViews":
+    def frame(self, b: int) -> SourceViews:
         """The views of frame ``b`` alone (B = 1)."""
         return SourceViews(self.feats[b:b + 1], self.K[b:b + 1], self.E[b:b + 1], self.image_hw)
 

@@ -105,7 +105,7 @@ class Projection:
     inside: Tensor
 
     @classmethod
-    def of(cls, points: Tensor, K: Tensor, E: Tensor, hw: tuple[int, int]) -> "Projection":
+    def of(cls, points: Tensor, K: Tensor, E: Tensor, hw: tuple[int, int]) -> Projection:
         """points (G, 3), K (V, 3, 3), E (V, 4, 4)."""
         H, W = hw
         uv, z = project(points[None], K[None], E[None])

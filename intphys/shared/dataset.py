@@ -74,7 +74,7 @@ class DatasetIndex:
     meta: dict
 
     @classmethod
-    def load(cls, root: str | Path, make_cmd: str | None = None) -> "DatasetIndex":
+    def load(cls, root: str | Path, make_cmd: str | None = None) -> DatasetIndex:
         root = Path(root)
         meta_path = root / "dataset.json"
         if not meta_path.exists():
@@ -90,7 +90,7 @@ class DatasetIndex:
         return cls(root=root, meta=meta)
 
     @classmethod
-    def from_config(cls, cfg: DictConfig) -> "DatasetIndex":
+    def from_config(cls, cfg: DictConfig) -> DatasetIndex:
         return cls.load(dataset_root(cfg), make_cmd=make_command("generate", cfg))
 
     @property

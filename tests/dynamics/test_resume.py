@@ -26,12 +26,12 @@ from intphys.generate.synthetic import write_synthetic_dataset
 from intphys.shared.compose import compose_config
 
 cfg = compose_config(["scale=tiny", "scenario=granular_push", "baseline=gt_particles", "stage=dynamics",
-                      "dynamics.epochs=%d", "logger=none"], sys.argv[1])
+                      "dynamics.epochs=EPOCHS", "logger=none"], sys.argv[1])
 with open_dict(cfg):
     cfg.trainer.enable_progress_bar = False
 write_synthetic_dataset(cfg)
 print(json.dumps(stage.run(cfg)), flush=True)
-""" % EPOCHS
+""".replace("EPOCHS", str(EPOCHS))
 
 
 def start(script: Path, root: Path) -> subprocess.Popen:

@@ -14,7 +14,9 @@ from intphys.shared.episode import read_episode
 
 def project(points: np.ndarray, K: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One view, numpy in and out: uv (N, 2), z (N,) via the batched torch projection."""
-    t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float64)
+    def t(a) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(a), dtype=torch.float64)
+
     uv, z = project_batched(t(points)[None], t(K)[None, None], t(E)[None, None])
     return uv[0, 0].numpy(), z[0, 0].numpy()
 

@@ -48,7 +48,7 @@ def test_frames_slice_and_no_images(tmp_path):
 def test_write_is_atomic_no_partial_file_under_the_final_name(tmp_path, monkeypatch):
     ep = tiny_episode()
     ep.actions = object()  # h5py cannot store it: the write fails midway
-    with pytest.raises(Exception):
+    with pytest.raises((AttributeError, TypeError)):   # no .astype, or h5py refuses the type
         write_episode(tmp_path / "e.h5", ep)
     assert not (tmp_path / "e.h5").exists()
 
