@@ -37,6 +37,7 @@ loss:
   spacing_weight: 10.0        # the spacing loss (supplement 1.1): pairs closer than d_min; 0 = off
   d_min_factor: 0.5           # d_min = this x the training clouds' median neighbour distance (null: scenario.d_min)
   emd_weight: 0.0             # optional EMD term (exact, linear assignment)
+  thin_targets: null          # thin each target material to the predicted count first: null (every point) | random | fps (losses.py)
   position_weight: 0.0        # needs correspondence (ground-truth-particle baseline)
 
 # The LightningModule; the stage fills in the simulator, d_min, the loss weights and the

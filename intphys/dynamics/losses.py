@@ -14,6 +14,14 @@ simulator's acceleration unit g dt^2): at the first step this is exactly the squ
 error of the normalised acceleration that learned simulators train on, later steps add
 the rollout's drift. It exists only for data with correspondence (the
 ground-truth-particle baseline). Terms whose weight is 0 are not computed.
+
+``thin`` (``dynamics.loss.thin_targets``) first thins each target material to the
+predicted count where the target has more points: the prediction keeps the start cloud's
+N points while a later inferred cloud may hold several times as many, and against all of
+them the EMD is a partial matching that N points can satisfy inside the densest part of
+the target (the liquid pooled in a container), leaving the rest uncovered. ``random``
+keeps a uniform random subset (the target's density), ``fps`` a farthest point sample
+(its extent, as the evaluation's density-matched Chamfer thins the simulator).
 """
 
 from __future__ import annotations
@@ -23,7 +31,8 @@ from dataclasses import dataclass
 
 import torch
 
-from intphys.shared.pointsets import chamfer_distance, emd, spacing_loss
+from intphys.shared.config import THIN_TARGETS
+from intphys.shared.pointsets import chamfer_distance, emd, fps_indices, spacing_loss
 
 
 @dataclass(frozen=True)
@@ -40,14 +49,29 @@ def _mean(xs: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
     return torch.stack(xs).mean() if xs else like.new_zeros(())
 
 
+def thin_target(q: torch.Tensor, n: int, how: str | None, generator: torch.Generator | None = None) -> torch.Tensor:
+    """``q (K, 3)`` thinned to ``n`` points when K > n (``how``: ``random`` or ``fps``;
+    None keeps every point). ``generator`` draws the random subset (None: torch's)."""
+    if how is None or len(q) <= n:
+        return q
+    if how == "random":
+        return q[torch.randperm(len(q), generator=generator)[:n].to(q.device)]
+    if how == "fps":
+        return q[torch.as_tensor(fps_indices(q.detach().cpu().numpy(), n), device=q.device)]
+    raise ValueError(f"thin_targets={how!r}; allowed: {' | '.join(map(str, THIN_TARGETS))}")
+
+
 def rollout_loss(preds: Sequence[torch.Tensor], kind: torch.Tensor, batch: torch.Tensor,
                  targets: Sequence[dict], n_samples: int, materials: Sequence[str], weights: LossWeights,
-                 d_min: float, correspondence: bool = False, position_scale: float = 1.0) -> dict[str, torch.Tensor]:
+                 d_min: float, correspondence: bool = False, position_scale: float = 1.0,
+                 thin: str | None = None, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
     """Loss terms of one rollout.
 
     preds: H tensors (N, 3); kind (N,) material index, batch (N,) sample index of the
     predicted points; targets: H dicts with ``pos`` (K_k, 3), ``kind`` (K_k,), ``batch``
     (K_k,). With ``correspondence`` the targets list the same points in the same order.
+    ``thin`` / ``generator``: the per-material thinning of the targets for the Chamfer and
+    EMD terms (module docstring); the position term always sees every target point.
     Returns ``loss`` plus each computed term (``chamfer``, ``chamfer_<material>``,
     ``spacing``, ``emd``, ``position``) and ``skipped`` (count of one-sided terms).
     """
@@ -66,6 +90,7 @@ def rollout_loss(preds: Sequence[torch.Tensor], kind: torch.Tensor, batch: torch
                 if len(p) == 0 or len(q) == 0:
                     skipped += int(len(p) != len(q))
                     continue
+                q = thin_target(q, len(p), thin, generator)
                 if weights.chamfer_weight:
                     per_mat[m].append(chamfer_distance(p, q))
                 if weights.emd_weight:

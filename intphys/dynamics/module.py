@@ -53,7 +53,7 @@ class DynamicsModule(L.LightningModule):
 
     def __init__(self, simulator: ParticleSimulator, d_min: float, loss: Mapping, optimizer,
                  scheduler=None, observed_history: bool = False, input_noise_m: float = 0.0,
-                 figure_steps: int = 4):
+                 figure_steps: int = 4, thin_targets: str | None = None):
         super().__init__()
         self.simulator = simulator
         self.save_hyperparameters(ignore=["simulator", "optimizer", "scheduler"])
@@ -86,12 +86,16 @@ class DynamicsModule(L.LightningModule):
         preds = sim.rollout(state, seq[W:], batch["shape_batch"], batch["n_samples"], len(batch["targets"]), info)
         return preds, info
 
-    def _step(self, batch: dict, stage: str) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    def _step(self, batch: dict, stage: str, batch_idx: int = 0) -> tuple[torch.Tensor, list[torch.Tensor]]:
         self.batch_origin = "; ".join(batch["origins"])
         preds, info = self(batch)
+        # Training draws thinned targets from torch's seeded generator; validation and test
+        # draw the same subsets every epoch, so val/loss compares epochs on equal terms.
+        gen = None if stage == "train" else torch.Generator().manual_seed(batch_idx)
         terms = rollout_loss(preds, batch["kind"], batch["batch"], batch["targets"], batch["n_samples"],
                              self.simulator.materials, self.weights, self.d_min, batch["correspondence"],
-                             position_scale=float(self.simulator.acc_scale))
+                             position_scale=float(self.simulator.acc_scale),
+                             thin=self.hparams.get("thin_targets"), generator=gen)
         loss = terms["loss"]
         if not torch.isfinite(loss):
             raise NonFiniteError(f"non-finite {stage} loss {loss.item()} "
@@ -112,13 +116,13 @@ class DynamicsModule(L.LightningModule):
         return loss if loss.requires_grad else None
 
     def validation_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
-        loss, preds = self._step(batch, "val")
+        loss, preds = self._step(batch, "val", batch_idx)
         if batch_idx == 0:
             self._keep_figure(batch, preds)
         return loss
 
     def test_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
-        return self._step(batch, "test")[0]
+        return self._step(batch, "test", batch_idx)[0]
 
     # ---- figure --------------------------------------------------------------------------
 

@@ -133,7 +133,8 @@ def build_module(cfg: DictConfig, simulator: ParticleSimulator, d_min: float) ->
     loss = {k: float(v) for k, v in d.loss.items() if k.endswith("_weight")}
     make = instantiate(d.module, _partial_=True)
     return make(simulator=simulator, d_min=d_min, loss=loss, optimizer=instantiate(d.optimizer),
-                scheduler=instantiate(d.scheduler) if d.scheduler else None)
+                scheduler=instantiate(d.scheduler) if d.scheduler else None,
+                thin_targets=d.loss.get("thin_targets"))
 
 
 def rollout_probe(index: DatasetIndex, dm: PointCloudDataModule, out_dir: Path) -> RolloutProbe:

@@ -257,6 +257,8 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
 
 
 CHECKPOINT_METRICS = ("val/loss", "val/late_chamfer")
+# dynamics.loss.thin_targets: how a target material is thinned to the predicted count (losses.py).
+THIN_TARGETS = (None, "random", "fps")
 # dynamics.shape_pose: the frame whose shape pose builds the graph of a step (physics.py).
 SHAPE_POSES = ("current", "next")
 
@@ -282,6 +284,8 @@ def validate_dynamics(d: DictConfig) -> None:
     for key in ("chamfer_weight", "spacing_weight", "emd_weight", "position_weight"):
         _non_negative_float(d.loss, key)
     _optional_positive_float(d.loss, "d_min_factor")
+    if "thin_targets" in d.loss:
+        _one_of(d.loss, "thin_targets", THIN_TARGETS)
     _one_of(d.data, "source", ("inferred", "particles"))
     _bool(d.data, "burn_in")
     _bool(d.module, "observed_history")

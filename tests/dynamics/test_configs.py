@@ -86,6 +86,15 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     assert "global_context" in base.dynamics.network           # popped from a copy, not from the config
     assert (stage.dynamics_key(make_cfg(["dynamics.network.global_context=true"]), "p")
             != stage.dynamics_key(base, "p"))
+    with open_dict(without):
+        del without.dynamics.loss["thin_targets"]
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
+    thinned = make_cfg(["dynamics.loss.thin_targets=random"])
+    assert stage.dynamics_key(thinned, "p") != stage.dynamics_key(base, "p")
+    assert stage.build_module(thinned, small_simulator(), 0.01).hparams.thin_targets == "random"
+    assert stage.build_module(base, small_simulator(), 0.01).hparams.thin_targets is None
+    with pytest.raises(ConfigError, match=re.escape("dynamics.loss.thin_targets='every'; allowed: None | random | fps")):
+        validate_dynamics(make_cfg(["dynamics.loss.thin_targets=every"]).dynamics)
     # The thread count changes the speed, not the model.
     assert stage.dynamics_key(make_cfg(["dynamics.num_threads=1"]), "p") == stage.dynamics_key(base, "p")
     # ... and any other value is another model.

@@ -3,10 +3,12 @@ terms are skipped and counted, weights scale their terms, the position term need
 
 from __future__ import annotations
 
+import re
+
 import pytest
 import torch
 
-from intphys.dynamics.losses import LossWeights, rollout_loss
+from intphys.dynamics.losses import LossWeights, rollout_loss, thin_target
 
 
 def target(pos, kind, batch):
@@ -61,3 +63,32 @@ def test_position_term_needs_correspondence_and_uses_the_acceleration_unit():
     assert t["position"].item() == pytest.approx((0.2 ** 2 / 3) / 0.1 ** 2)   # mean squared error / scale^2
     none = rollout_loss([PRED], KIND, BATCH, [tgt], 2, ["fluid", "rigid"], w, d_min=0.0, correspondence=False)
     assert "position" not in none and none["loss"].item() == 0.0
+
+
+def test_thinned_targets_leave_no_partial_matching_in_the_dense_part():
+    """Two predicted points sit on the dense cluster of a target with 6 points there and
+    2 far away. Against every target point the EMD matches the prediction inside the
+    cluster (0); thinned to 2 by farthest point sampling the target keeps both regions and
+    the uncovered one is charged."""
+    pred = torch.tensor([[0.0, 0, 0], [0.1, 0, 0]])
+    dense = [[0.0, 0, 0], [0.1, 0, 0], [0.0, 0.1, 0], [0.1, 0.1, 0], [0.05, 0.05, 0], [0.0, 0.05, 0]]
+    tgt = target(dense + [[4.0, 0, 0], [4.1, 0, 0]], [0] * 8, [0] * 8)
+    kind, batch = torch.zeros(2, dtype=torch.long), torch.zeros(2, dtype=torch.long)
+    w = LossWeights(chamfer_weight=0.0, spacing_weight=0.0, emd_weight=1.0)
+    every = rollout_loss([pred], kind, batch, [tgt], 1, ["fluid"], w, d_min=0.0)
+    fps = rollout_loss([pred], kind, batch, [tgt], 1, ["fluid"], w, d_min=0.0, thin="fps")
+    assert every["emd"].item() == pytest.approx(0.0)
+    # FPS from point 0 takes (0, 0, 0) then the farthest, (4.1, 0, 0): matched to (0, 0, 0) and (0.1, 0, 0).
+    assert fps["emd"].item() == pytest.approx(0.5 * (0.0 + 4.0), abs=1e-6)
+
+
+def test_random_thinning_draws_from_the_generator_and_keeps_small_targets():
+    q = torch.arange(30, dtype=torch.float32).reshape(10, 3)
+    a = thin_target(q, 4, "random", torch.Generator().manual_seed(3))
+    b = thin_target(q, 4, "random", torch.Generator().manual_seed(3))
+    assert a.shape == (4, 3) and torch.equal(a, b)                     # the same seed, the same subset
+    assert len({tuple(r.tolist()) for r in a}) == 4                    # without replacement
+    assert all(any(torch.equal(r, s) for s in q) for r in a)           # points of the target, unchanged
+    assert thin_target(q, 12, "random") is q and thin_target(q, 4, None) is q
+    with pytest.raises(ValueError, match=re.escape("thin_targets='nearest'; allowed: None | random | fps")):
+        thin_target(q, 4, "nearest")
