@@ -1,0 +1,107 @@
+"""How much of the liquid the inferred clouds put in FluidPour's target, against the simulator.
+
+    python -m scripts.inferred_pour [scenario=fluid_pour] [--stride 4]
+
+For every episode of the dataset, at every ``stride``-th frame: the share of the inferred
+cloud's fluid points inside the target container's inner box, next to the simulator's
+poured fraction (the share of its fluid particles there), and the fluid point counts of
+the first and last clouds. Then a summary over the episodes: the range of both shares at
+the last frame, their correlation across episodes and mean absolute difference, and the
+inferred share before the simulator's liquid reaches the target (points labelled fluid
+inside the empty target). A dynamics model trained on the clouds can at best learn what
+they hold (docs/dynamics.md, "what limits FluidPour"). Reads the points stage's clouds
+of the run the overrides name.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+import numpy as np
+
+from intphys.evaluate.quantities import inside_box
+from intphys.points.stage import points_dir
+from intphys.shared.compose import compose_run_config
+from intphys.shared.dataset import DatasetIndex
+from intphys.shared.episode import Episode, read_episode
+from intphys.shared.points_io import read_point_clouds
+
+# The simulator's share below which its liquid has not reached the target yet.
+NOT_POURED = 0.01
+
+
+@dataclass
+class PourSeries:
+    """One episode at frames 0, s, 2s, ...: inferred (F,) and simulated (F,) shares of the
+    fluid inside the target (NaN where a cloud has no fluid point), counts (F,) of the
+    inferred fluid points."""
+
+    frames: np.ndarray
+    inferred: np.ndarray
+    simulated: np.ndarray
+    counts: np.ndarray
+
+
+def pour_series(ep: Episode, clouds: list[tuple[np.ndarray, np.ndarray]], stride: int = 4) -> PourSeries:
+    """Shares of ``ep``'s fluid inside its target for the inferred ``clouds`` (one
+    (points (K_t, 3), class_id (K_t,)) pair per frame) and for the simulator's particles."""
+    fluid = ep.classes.index("fluid")
+    inner = np.asarray(ep.attrs["params"]["target"], dtype=np.float64) * float(ep.attrs["unit_m"])
+    poses = ep.shapes["target_container"]["pose"]
+    frames = np.arange(0, min(len(clouds), ep.n_frames), stride)
+    inferred, simulated, counts = (np.full(len(frames), np.nan) for _ in range(3))
+    sim_fluid = ep.positions[:, ep.class_id == fluid]
+    for i, t in enumerate(frames):
+        pts, cls = clouds[t]
+        p = pts[cls == fluid]
+        counts[i] = len(p)
+        if len(p):
+            inferred[i] = inside_box(p, poses[t], inner).mean()
+        simulated[i] = inside_box(sim_fluid[t], poses[t], inner).mean()
+    return PourSeries(frames, inferred, simulated, counts)
+
+
+def summarise(series: dict[str, PourSeries]) -> dict[str, float]:
+    """Last-frame ranges, correlation and mean |difference| across episodes; the mean
+    inferred share over the frames before the simulator's liquid reaches the target."""
+    last_inf = np.array([s.inferred[-1] for s in series.values()])
+    last_sim = np.array([s.simulated[-1] for s in series.values()])
+    before = np.concatenate([s.inferred[s.simulated < NOT_POURED] for s in series.values()])
+    ok = np.isfinite(last_inf)
+    corr = float(np.corrcoef(last_inf[ok], last_sim[ok])[0, 1]) if ok.sum() > 2 else float("nan")
+    return {"last_inferred_min": float(np.nanmin(last_inf)), "last_inferred_max": float(np.nanmax(last_inf)),
+            "last_simulated_min": float(last_sim.min()), "last_simulated_max": float(last_sim.max()),
+            "last_correlation": corr, "last_mean_abs_difference": float(np.nanmean(np.abs(last_inf - last_sim))),
+            "inferred_share_before_pour": float(np.nanmean(before)) if before.size else float("nan")}
+
+
+def _row(values: np.ndarray) -> str:
+    return " ".join(f"{x:.2f}" for x in values)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("overrides", nargs="*", help="config overrides, e.g. seed=1")
+    ap.add_argument("--stride", type=int, default=4, help="frames between the rows (the small scale's model step)")
+    args = ap.parse_args(argv)
+    cfg = compose_run_config(["scenario=fluid_pour", *args.overrides])
+    index = DatasetIndex.from_config(cfg)
+    series = {}
+    print("| episode | split | inferred share in the target, per frame | simulator's | fluid points, first / last |")
+    print("|---|---|---|---|---|")
+    for split in ("train", "val", "test", "extrapolate"):
+        for path in index.episode_paths(split):
+            ep = read_episode(path, images=False)
+            s = series[path.stem] = pour_series(ep, read_point_clouds(points_dir(cfg) / path.name)[0], args.stride)
+            print(f"| {path.stem} | {split} | {_row(s.inferred)} | {_row(s.simulated)} | "
+                  f"{int(s.counts[0])} / {int(s.counts[-1])} |")
+    summary = summarise(series)
+    print(f"\nlast frame: inferred {summary['last_inferred_min']:.2f}-{summary['last_inferred_max']:.2f}, "
+          f"simulator {summary['last_simulated_min']:.2f}-{summary['last_simulated_max']:.2f}; "
+          f"correlation {summary['last_correlation']:.2f}, mean |difference| {summary['last_mean_abs_difference']:.3f}; "
+          f"inferred share before the pour {summary['inferred_share_before_pour']:.3f}")
+
+
+if __name__ == "__main__":
+    main()
