@@ -49,7 +49,9 @@ class DynamicsModule(L.LightningModule):
     observed_history: start free points from the batch's observed velocities (needs
     correspondence); input_noise_m: standard deviation (metres per model step) of the
     random-walk noise on the newest history velocity during training (0: off; used only
-    with observed history); figure_steps: panels of the validation figure."""
+    with observed history); figure_steps: panels of the validation figure; thin_targets:
+    how each target material is thinned to the predicted count before the Chamfer and
+    EMD terms (None | random | fps; ``losses.py``)."""
 
     def __init__(self, simulator: ParticleSimulator, d_min: float, loss: Mapping, optimizer,
                  scheduler=None, observed_history: bool = False, input_noise_m: float = 0.0,
