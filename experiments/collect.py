@@ -17,8 +17,9 @@ required for several):
 - ``late_chamfer_<scenario>.png``: late Chamfer per group and method, error bars = std;
 - ``motion_ratio_<scenario>.png``: the motion ratio per group, method and free material
   (copy-last's is 0 and left out), error bars = std, the physics bars' band [0.6, 1.4] shaded;
-- ``tradeoff_<scenario>.png``: error against run time per step, one point per group and
-  split (the engine's time per frame as a reference line).
+- ``tradeoff_<scenario>.png``: late Chamfer against the learned model's run time per
+  step, one point per group and split (the engine's time per frame as a reference line).
+  The plots name a setting by what tells it from the others (``short_settings``).
 """
 
 from __future__ import annotations
@@ -79,6 +80,21 @@ def setting_label(overrides: dict) -> str:
     return " ".join(f"{k}={v}" for k, v in sorted(overrides.items())
                     if k not in NOT_A_SETTING and k not in RUN_ONLY and not k.startswith(RUN_ONLY_PREFIXES)) \
         or "default"
+
+
+def short_settings(settings: list[str]) -> dict[str, str]:
+    """Each setting label -> the part that tells it from the others in ``settings``, for
+    plots: the key=value pairs all of them share are dropped, and keys keep their last
+    dotted part (``dynamics.network.steps=2`` -> ``steps=2``) unless two would then read
+    the same. 'default' stays 'default'; a setting left with nothing is ''."""
+    pairs = {s: dict(p.split("=", 1) for p in s.split()) if s != "default" else {} for s in settings}
+    common = set.intersection(*(set(p.items()) for p in pairs.values())) if pairs else set()
+    keys = {k for p in pairs.values() for k in p}
+    short = {k: k.rsplit(".", 1)[-1] for k in keys}
+    if len(set(short.values())) < len(keys):
+        short = {k: k for k in keys}
+    return {s: "default" if s == "default" else
+            " ".join(f"{short[k]}={v}" for k, v in p.items() if (k, v) not in common) for s, p in pairs.items()}
 
 
 def job_rows(jobs: list[dict]) -> list[dict]:
@@ -192,7 +208,9 @@ def _panels_per_split(groups: list[dict], title: str, ylabel: str, path: Path, d
     for ax, split in zip(axes[0], splits):
         gs = [g for g in groups if g["split"] == split]
         draw(ax, gs)
-        labels = [g["method"] if g["setting"] == "default" else f"{g['method']}\n{g['setting']}" for g in gs]
+        short = short_settings([g["setting"] for g in gs])
+        labels = [g["method"] if short[g["setting"]] in ("default", "") else f"{g['method']}\n{short[g['setting']]}"
+                  for g in gs]
         ax.set_xticks(range(len(gs)), labels, rotation=35, ha="right", fontsize=7)
         ax.set_title(f"{title}, {split}")
         ax.set_ylabel(ylabel)
@@ -272,13 +290,16 @@ def main(argv=None) -> None:
         if motion_ratio_plot(groups, scenario, out / f"motion_ratio_{scenario}.png"):
             plots.append(out / f"motion_ratio_{scenario}.png")
         learned = [g for g in groups if g["scenario"] == scenario and not g["method"].startswith("copy_last")
-                   and g.get("time_per_step_s") and g.get("chamfer") is not None]
+                   and g.get("time_per_step_s") and g.get("late_chamfer") is not None]
         if learned:
             engine = next((g["engine_per_frame_s"] for g in learned if g.get("engine_per_frame_s")), None)
-            pts = [{"label": f"{g['method']} {g['setting'] if g['setting'] != 'default' else ''} {g['split'][:5]}",
-                    "time_s": g["time_per_step_s"], "error": g["chamfer"]} for g in learned]
+            short = short_settings([g["setting"] for g in learned])
+            pts = [{"label": " ".join(x for x in (g["method"], short[g["setting"]].replace("default", ""),
+                                                  g["split"][:5]) if x),
+                    "time_s": g["time_per_step_s"], "error": g["late_chamfer"]} for g in learned]
             plots.append(out / f"tradeoff_{scenario}.png")
-            error_vs_runtime(pts, f"{scenario}: error against run time", plots[-1], engine)
+            error_vs_runtime(pts, f"{scenario}: error against run time", plots[-1], engine,
+                             ylabel="late-third Chamfer to the simulator (m)")
     print(text)
     print(f"\n{len(jobs)} jobs; wrote {out / 'table.md'}, {out / 'table.csv'}, {out / 'jobs.csv'}, "
           + ", ".join(map(str, plots)))

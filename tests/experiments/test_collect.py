@@ -7,7 +7,7 @@ import json
 import pytest
 import yaml
 
-from experiments.collect import group_rows, job_rows, load_jobs, main, setting_label
+from experiments.collect import group_rows, job_rows, load_jobs, main, setting_label, short_settings
 
 
 def fake_job(root, name, overrides, late, chamfer=0.05, model="learned", scenario="granular_push", seed=0,
@@ -123,6 +123,22 @@ def test_a_setting_names_what_the_jobs_set_besides_scene_method_and_seed():
                           "paths.cache_dir": "/scratch"}) == "default"
     assert setting_label({"ablation": "no_spacing", "seed": "1", "dynamics.network.steps": "3"}) == \
         "ablation=no_spacing dynamics.network.steps=3"
+
+
+def test_plots_name_a_setting_by_what_tells_it_from_the_others():
+    settings = ["dynamics.graph.delta_scale=1.0 dynamics.network.steps=1 scale.grid_resolution_factor=0.4",
+                "dynamics.graph.delta_scale=1.0 dynamics.network.steps=2 scale.grid_resolution_factor=0.4",
+                "dynamics.graph.delta_scale=1.0 dynamics.network.steps=2 scale.grid_resolution_factor=0.6"]
+    # delta_scale is the same in all three: dropped; the keys that vary keep their last part.
+    assert list(short_settings(settings).values()) == ["steps=1 grid_resolution_factor=0.4",
+                                                       "steps=2 grid_resolution_factor=0.4",
+                                                       "steps=2 grid_resolution_factor=0.6"]
+    assert short_settings(["default", "ablation=no_spacing"]) == {"default": "default",
+                                                                  "ablation=no_spacing": "ablation=no_spacing"}
+    assert short_settings(["ablation=emd_only"]) == {"ablation=emd_only": ""}        # nothing to tell apart
+    # Two keys that end alike keep their full names.
+    both = short_settings(["a.steps=1 b.steps=2", "a.steps=3 b.steps=2"])
+    assert both == {"a.steps=1 b.steps=2": "a.steps=1", "a.steps=3 b.steps=2": "a.steps=3"}
 
 
 def test_a_folder_without_finished_jobs_says_so(tmp_path):
