@@ -34,7 +34,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-from experiments.collect import job_overrides, load_sweeps, setting_label
+from experiments.collect import job_overrides, load_sweeps, setting_label, short_settings
 from intphys.evaluate.plots import error_vs_runtime
 from intphys.evaluate.stage import episode_start, eval_setup
 
@@ -123,10 +123,11 @@ def error_vs_time_plot(settings: dict[str, list[dict]], title: str, split: str, 
     """One point per setting: the median step time of its jobs against their mean late
     Chamfer, bars from the lowest to the highest seed; copy-last's mean as a dashed line."""
     points, copy_last = [], []
+    short = short_settings(list(settings))
     for setting, rs in settings.items():
         errs = [r["late_chamfer"] for r in rs if r["late_chamfer"] is not None]
         if errs:
-            points.append({"label": f"{setting} (n={len(errs)})", "time_s": statistics.median(r["step_s"] for r in rs),
+            points.append({"label": f"{short[setting] or setting} (n={len(errs)})", "time_s": statistics.median(r["step_s"] for r in rs),
                            "error": statistics.fmean(errs), "low": min(errs), "high": max(errs)})
             copy_last += [r["copy_last_late_chamfer"] for r in rs if r["copy_last_late_chamfer"] is not None]
     error_vs_runtime(points, title, path, ylabel=f"late-third Chamfer, {split} (m)",
