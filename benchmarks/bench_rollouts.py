@@ -127,7 +127,8 @@ def error_vs_time_plot(settings: dict[str, list[dict]], title: str, split: str, 
     for setting, rs in settings.items():
         errs = [r["late_chamfer"] for r in rs if r["late_chamfer"] is not None]
         if errs:
-            points.append({"label": f"{short[setting] or setting} (n={len(errs)})", "time_s": statistics.median(r["step_s"] for r in rs),
+            points.append({"label": f"{short[setting] or setting} (n={len(errs)})",
+                           "time_s": statistics.median(r["step_s"] for r in rs),
                            "error": statistics.fmean(errs), "low": min(errs), "high": max(errs)})
             copy_last += [r["copy_last_late_chamfer"] for r in rs if r["copy_last_late_chamfer"] is not None]
     error_vs_runtime(points, title, path, ylabel=f"late-third Chamfer, {split} (m)",

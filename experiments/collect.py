@@ -294,8 +294,8 @@ def main(argv=None) -> None:
         if learned:
             engine = next((g["engine_per_frame_s"] for g in learned if g.get("engine_per_frame_s")), None)
             short = short_settings([g["setting"] for g in learned])
-            pts = [{"label": " ".join(x for x in (g["method"], short[g["setting"]].replace("default", ""),
-                                                  g["split"][:5]) if x),
+            pts = [{"label": " ".join(x for x in (g["method"], short[g["setting"]], g["split"][:5])
+                                      if x and x != "default"),
                     "time_s": g["time_per_step_s"], "error": g["late_chamfer"]} for g in learned]
             plots.append(out / f"tradeoff_{scenario}.png")
             error_vs_runtime(pts, f"{scenario}: error against run time", plots[-1], engine,

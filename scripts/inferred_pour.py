@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from intphys.evaluate.quantities import inside_box
+from intphys.evaluate.quantities import fraction_inside, target_inner
 from intphys.points.stage import points_dir
 from intphys.shared.compose import compose_run_config
 from intphys.shared.dataset import DatasetIndex
@@ -47,19 +47,12 @@ def pour_series(ep: Episode, clouds: list[tuple[np.ndarray, np.ndarray]], stride
     """Shares of ``ep``'s fluid inside its target for the inferred ``clouds`` (one
     (points (K_t, 3), class_id (K_t,)) pair per frame) and for the simulator's particles."""
     fluid = ep.classes.index("fluid")
-    inner = np.asarray(ep.attrs["params"]["target"], dtype=np.float64) * float(ep.attrs["unit_m"])
-    poses = ep.shapes["target_container"]["pose"]
     frames = np.arange(0, min(len(clouds), ep.n_frames), stride)
-    inferred, simulated, counts = (np.full(len(frames), np.nan) for _ in range(3))
-    sim_fluid = ep.positions[:, ep.class_id == fluid]
-    for i, t in enumerate(frames):
-        pts, cls = clouds[t]
-        p = pts[cls == fluid]
-        counts[i] = len(p)
-        if len(p):
-            inferred[i] = inside_box(p, poses[t], inner).mean()
-        simulated[i] = inside_box(sim_fluid[t], poses[t], inner).mean()
-    return PourSeries(frames, inferred, simulated, counts)
+    inferred = [clouds[t][0][clouds[t][1] == fluid] for t in frames]      # ragged: (K_t, 3) per frame
+    poses, inner = ep.shapes["target_container"]["pose"][frames], target_inner(ep)
+    return PourSeries(frames, fraction_inside(inferred, poses, inner),
+                      fraction_inside(ep.positions[frames][:, ep.class_id == fluid], poses, inner),
+                      np.array([len(p) for p in inferred], dtype=np.float64))
 
 
 def summarise(series: dict[str, PourSeries]) -> dict[str, float]:
@@ -93,7 +86,8 @@ def main(argv=None) -> None:
     for split in ("train", "val", "test", "extrapolate"):
         for path in index.episode_paths(split):
             ep = read_episode(path, images=False)
-            s = series[path.stem] = pour_series(ep, read_point_clouds(points_dir(cfg) / path.name)[0], args.stride)
+            clouds = read_point_clouds(points_dir(cfg) / path.name)[0]
+            s = series[path.stem] = pour_series(ep, clouds, args.stride)
             print(f"| {path.stem} | {split} | {_row(s.inferred)} | {_row(s.simulated)} | "
                   f"{int(s.counts[0])} / {int(s.counts[-1])} |")
     summary = summarise(series)

@@ -91,9 +91,10 @@ def inside_box(points: np.ndarray, pose: np.ndarray, inner: np.ndarray) -> np.nd
     return (np.abs(local) <= np.asarray(inner) / 2).all(axis=1)
 
 
-def fraction_inside(frames: np.ndarray, poses: np.ndarray, inner: np.ndarray) -> np.ndarray:
-    """(H,) share of the points of each frame ``frames (H, K, 3)`` inside the box of
-    ``inner`` at ``poses (H, 7)``; NaN for a frame with no points or non-finite ones."""
+def fraction_inside(frames: np.ndarray | Sequence[np.ndarray], poses: np.ndarray, inner: np.ndarray) -> np.ndarray:
+    """(H,) share of the points of each frame ``frames (H, K, 3)`` (or H arrays (K_t, 3):
+    inferred clouds) inside the box of ``inner`` at ``poses (H, 7)``; NaN for a frame with
+    no points or non-finite ones."""
     out = np.full(len(frames), np.nan)
     for k, (pts, pose) in enumerate(zip(frames, poses)):
         if len(pts) and np.isfinite(pts).all():
@@ -121,11 +122,16 @@ def _liquid_inside(ep: Episode, pred: np.ndarray, pred_class: np.ndarray, shape:
                         fraction_inside(ep.positions[1:steps + 1][:, ep.class_id == fluid], poses, inner))
 
 
+def target_inner(ep: Episode) -> np.ndarray:
+    """(3,) inner size (m) of FluidPour's target container: the setting's ``target``
+    (paper units) x ``unit_m``."""
+    return np.asarray(_attr(ep, "params", "target"), dtype=np.float64) * float(_attr(ep, "unit_m"))
+
+
 def poured_fraction(ep: Episode, start: np.ndarray, pred: np.ndarray, pred_class: np.ndarray) -> QuantitySeries:
-    """FluidPour: share of the liquid inside the target container. Inner size: the
-    setting's ``target`` (paper units) x ``unit_m``; the container is static."""
-    inner = np.asarray(_attr(ep, "params", "target"), dtype=np.float64) * float(_attr(ep, "unit_m"))
-    return _liquid_inside(ep, pred, pred_class, "target_container", inner)
+    """FluidPour: share of the liquid inside the target container (``target_inner``; the
+    container is static)."""
+    return _liquid_inside(ep, pred, pred_class, "target_container", target_inner(ep))
 
 
 def fluid_in_container(ep: Episode, start: np.ndarray, pred: np.ndarray, pred_class: np.ndarray) -> QuantitySeries:
