@@ -18,6 +18,7 @@ machine; ``--threads`` to change it). The load average is printed with the table
 With ``--out DIR`` it also writes ``rollout_times.csv`` (one row per job) and, per scene,
 ``error_vs_time_<scenario>.png``: late Chamfer against time per step, one point per setting
 (mean over its seeds, bars = min..max of the seeds), copy-last's late Chamfer as a line
+where all settings start from the same clouds, else as an open marker per setting
 (``intphys.evaluate.plots.error_vs_runtime``).
 """
 
@@ -119,20 +120,40 @@ def write_outputs(rows: list[dict], out: Path, split: str) -> list[Path]:
     return written
 
 
-def error_vs_time_plot(settings: dict[str, list[dict]], title: str, split: str, path: Path) -> None:
-    """One point per setting: the median step time of its jobs against their mean late
-    Chamfer, bars from the lowest to the highest seed; copy-last's mean as a dashed line."""
-    points, copy_last = [], []
+# Copy-last scores within this share of each other count as one floor (one dashed line).
+SHARED_FLOOR_TOLERANCE = 0.02
+
+
+def setting_points(settings: dict[str, list[dict]]) -> tuple[list[dict], tuple[str, float] | None]:
+    """The figure's points, one per setting: the median step time of its jobs, their
+    mean late Chamfer with the lowest and highest seed, and ``baseline``, the mean of
+    their copy-last late Chamfer. Where the settings' copy-last scores agree within
+    ``SHARED_FLOOR_TOLERANCE`` they are one floor: returned as the reference line
+    ("copy-last", mean) and the per-point baselines dropped. Where they differ (another
+    read-out grid or FPS share starts from other clouds) each point keeps its own: a mean
+    of floors from different starts is nobody's floor."""
+    points = []
     short = short_settings(list(settings))
     for setting, rs in settings.items():
         errs = [r["late_chamfer"] for r in rs if r["late_chamfer"] is not None]
         if errs:
+            floors = [r["copy_last_late_chamfer"] for r in rs if r["copy_last_late_chamfer"] is not None]
             points.append({"label": f"{short[setting] or setting} (n={len(errs)})",
                            "time_s": statistics.median(r["step_s"] for r in rs),
-                           "error": statistics.fmean(errs), "low": min(errs), "high": max(errs)})
-            copy_last += [r["copy_last_late_chamfer"] for r in rs if r["copy_last_late_chamfer"] is not None]
-    error_vs_runtime(points, title, path, ylabel=f"late-third Chamfer, {split} (m)",
-                     reference=("copy-last", statistics.fmean(copy_last)) if copy_last else None)
+                           "error": statistics.fmean(errs), "low": min(errs), "high": max(errs),
+                           "baseline": statistics.fmean(floors) if floors else None})
+    floors = [p["baseline"] for p in points if p["baseline"] is not None]
+    if floors and max(floors) - min(floors) <= SHARED_FLOOR_TOLERANCE * min(floors):
+        for p in points:
+            p["baseline"] = None
+        return points, ("copy-last", statistics.fmean(floors))
+    return points, None
+
+
+def error_vs_time_plot(settings: dict[str, list[dict]], title: str, split: str, path: Path) -> None:
+    """Late Chamfer against time per step, one point per setting (``setting_points``)."""
+    points, reference = setting_points(settings)
+    error_vs_runtime(points, title, path, ylabel=f"late-third Chamfer, {split} (m)", reference=reference)
 
 
 def table(rows: list[dict]) -> str:

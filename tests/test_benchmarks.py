@@ -86,3 +86,22 @@ def test_rollout_times_are_written_and_plotted_per_setting(tmp_path):
     assert all(p.stat().st_size > 1000 for p in written[1:])
     groups = bench_rollouts.by_setting(rows)
     assert [len(g) for g in groups.values()] == [2, 1, 1]
+
+
+def test_error_vs_time_keeps_each_settings_own_copy_last_when_the_starts_differ():
+    """One dashed copy-last line only where every setting's copy-last agrees (same start
+    clouds); a coarser read-out grid has its own, worse floor, kept per point."""
+    from benchmarks import bench_rollouts
+
+    def row(setting, late, floor):
+        return {"setting": setting, "step_s": 0.01, "late_chamfer": late, "copy_last_late_chamfer": floor}
+
+    same = {"a=1": [row("a=1", 0.070, 0.0946), row("a=1", 0.072, 0.0946)], "a=2": [row("a=2", 0.075, 0.0950)]}
+    points, reference = bench_rollouts.setting_points(same)
+    assert reference[0] == "copy-last" and reference[1] == pytest.approx((0.0946 + 0.0950) / 2)
+    assert [p["baseline"] for p in points] == [None, None]
+    assert points[0]["error"] == pytest.approx(0.071) and (points[0]["low"], points[0]["high"]) == (0.070, 0.072)
+    differ = {"grid=0.6": [row("grid=0.6", 0.070, 0.0946)], "grid=0.4": [row("grid=0.4", 0.090, 0.1300)]}
+    points, reference = bench_rollouts.setting_points(differ)
+    assert reference is None and [p["baseline"] for p in points] == [0.0946, 0.1300]
+    assert [p["label"] for p in points] == ["grid=0.6 (n=1)", "grid=0.4 (n=1)"]

@@ -50,11 +50,19 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
     """Scatter of error (y) against run time per step (x, log): one point per method/setting.
 
     ``points``: dicts with label, time_s, error, and optionally low / high (an error bar
-    from low to high). ``reference``: (label, error) drawn as a dashed horizontal line
-    (copy-last's error, say)."""
+    from low to high) and baseline (the error of copy-last from the same start, drawn as
+    an open grey marker at the same time, joined to the point: settings whose start
+    clouds differ each have their own floor). ``reference``: (label, error) drawn as a
+    dashed horizontal line (copy-last's error where all points share it, say)."""
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    baseline_labelled = False
     for p in points:
         t = max(p["time_s"], 1e-7)
+        if p.get("baseline") is not None:
+            ax.plot([t, t], [p["error"], p["baseline"]], color="grey", ls=":", lw=0.8)
+            ax.scatter([t], [p["baseline"]], s=30, facecolors="none", edgecolors="grey",
+                       label=None if baseline_labelled else "copy-last, same start")
+            baseline_labelled = True
         if "low" in p:
             ax.errorbar([t], [p["error"]], yerr=[[p["error"] - p["low"]], [p["high"] - p["error"]]], fmt="o",
                         capsize=3)
@@ -67,6 +75,8 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
     if reference is not None:
         ax.axhline(reference[1], color="grey", ls="--", lw=1)
         ax.text(ax.get_xlim()[0], reference[1], f" {reference[0]}", fontsize=7, va="bottom", color="grey")
+    if baseline_labelled:
+        ax.legend(fontsize=7, loc="best")
     ax.set_xscale("log")
     # Over less than a decade matplotlib labels the minor ticks too: small and slanted, they
     # do not overlap.
