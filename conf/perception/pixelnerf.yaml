@@ -84,5 +84,8 @@ readout:
   # Same-class grid neighbours (of 26) a labelled point needs to be kept; 0 keeps every
   # point. FPS keeps stray voxels first (extract.py).
   min_neighbours: 0
+  # Carve through glass: a pixel of a translucent shape (scenario.render.opacity < 1) counts
+  # as background in step 2 of the read-out (intphys/points/extract.py).
+  see_through_glass: false
   block: 65536                 # points per field call
   frames_per_encode: 8

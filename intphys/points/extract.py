@@ -8,6 +8,13 @@ Per frame:
    pixel of any view it falls inside is empty (masks dilated by ``dilate_px`` pixels so
    sub-pixel misalignment never removes a true surface point); points inside fewer than
    ``min_views`` images are empty too (one silhouette alone leaves an unbounded cone).
+   With ``see_through`` (the glass-like containers' class ids), a pixel of such a class
+   counts as background too: the renderer gives a glass pixel the class of the object
+   seen through it when there is one (``intphys.generate.raycast``), so a pixel that
+   still shows the glass has no free matter on its ray. This carves the inside of a
+   container wherever some view looks through it at nothing, which the field alone
+   does not: every view's ray stops at the glass, nothing tells the field the inside is
+   empty, and its voxels take the label of the liquid seen through the walls.
    Only the survivors are sent to the field (``carve=True``), in blocks of ``block``
    points under ``torch.inference_mode()``. With ``carve=False`` the field is
    evaluated on the whole grid and the same mask test is applied afterwards: the two
@@ -116,11 +123,17 @@ class Projection:
         return cls(torch.where(inside, v * W + u, torch.zeros_like(u)), inside)
 
 
-def carve(proj: Projection, masks: Tensor, dilate_px: int, min_views: int = 1) -> Tensor:
+def carve(proj: Projection, masks: Tensor, dilate_px: int, min_views: int = 1,
+          see_through: tuple[int, ...] = ()) -> Tensor:
     """Visual-hull test: masks (V, H, W) class ids -> (G,) bool, True where no view sees
     background and at least ``min_views`` views see the point at all (a point inside one
-    image only is carved by one silhouette: an unbounded cone)."""
-    fg = dilate(masks > 0, dilate_px).flatten(1)                       # (V, H*W)
+    image only is carved by one silhouette: an unbounded cone). Pixels of the classes
+    ``see_through`` (glass-like shapes) count as background: their mask shows the object
+    seen through the glass when there is one, so a glass pixel says the ray holds none."""
+    fg = masks > 0
+    for c in see_through:
+        fg &= masks != c
+    fg = dilate(fg, dilate_px).flatten(1)                              # (V, H*W)
     seen_fg = torch.gather(fg, 1, proj.pix)                            # (V, G)
     return hull_test(seen_fg, proj.inside, view_dim=0, min_views=min_views)
 
@@ -235,6 +248,8 @@ class PointExtractor:
         min_views: views a grid point must fall inside to be kept (carving).
         min_neighbours: same-class grid neighbours (of 26) a labelled point needs to be
             kept (0: keep every point).
+        see_through: class ids whose mask pixels carve like background (glass-like
+            shapes, step 2).
     """
 
     grid: Grid
@@ -249,6 +264,7 @@ class PointExtractor:
     occluder_threshold: float = 0.99
     min_views: int = 2
     min_neighbours: int = 0
+    see_through: tuple[int, ...] = ()
 
     def __post_init__(self):
         self.points = self.grid.points()
@@ -256,7 +272,7 @@ class PointExtractor:
     def frame(self, field_: nn.Module, views: SourceViews, masks: Tensor, proj: Projection, cams: Tensor) -> FrameCloud:
         """One frame: views (B = 1, V source views = all views), masks (V, H, W) class ids."""
         with torch.inference_mode():
-            hull = carve(proj, masks, self.dilate_px, self.min_views)       # (G,)
+            hull = carve(proj, masks, self.dilate_px, self.min_views, self.see_through)   # (G,)
             if self.carve:
                 idx = hull.nonzero()[:, 0]
                 occ = occupancy_from_density(query_density(field_, views, self.points[idx], self.block),

@@ -38,6 +38,15 @@ def read_grid(cfg: DictConfig) -> Grid:
     return Grid(centre, extent, resolution)
 
 
+def see_through_classes(cfg: DictConfig, classes: list[str]) -> tuple[int, ...]:
+    """Class ids the carving treats as background: with ``readout.see_through_glass``, the
+    scenario's translucent classes (``scenario.render.opacity`` below 1); else none."""
+    if not cfg.perception.readout.get("see_through_glass", False):
+        return ()
+    opacity = (cfg.scenario.get("render") or {}).get("opacity") or {}
+    return tuple(classes.index(str(name)) for name, a in opacity.items() if float(a) < 1.0)
+
+
 def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:
     r = cfg.perception.readout
     classes = index.classes
@@ -46,7 +55,8 @@ def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:
                           carve=bool(r.carve), dilate_px=int(r.dilate_px), block=int(r.block),
                           frames_per_encode=int(r.frames_per_encode),
                           occluder_threshold=float(r.occluder_threshold), min_views=int(r.min_views),
-                          min_neighbours=int(r.get("min_neighbours", 0)))
+                          min_neighbours=int(r.get("min_neighbours", 0)),
+                          see_through=see_through_classes(cfg, list(classes)))
 
 
 def checkpoint_stamp(checkpoint: str) -> str:

@@ -247,6 +247,7 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
         _require(isinstance(value, (int, float)) and not isinstance(value, bool) and 0 < value < 1,
                  _path(r, key), value, "an occupancy in (0, 1)")
     _bool(r, "carve")
+    _bool(r, "see_through_glass")
     _positive_int(r, "dilate_px", minimum=0)
     _positive_int(r, "min_neighbours", minimum=0)
     min_views = _get(r, "min_views")

@@ -73,7 +73,7 @@ def hashed_part(cfg: DictConfig, hashed_only_when_set: dict) -> dict:
 
 
 # Read-out keys added after clouds were cached (``hashed_part``).
-READOUT_KEYS_HASHED_ONLY_WHEN_SET = {"min_neighbours": 0}
+READOUT_KEYS_HASHED_ONLY_WHEN_SET = {"min_neighbours": 0, "see_through_glass": False}
 
 
 def points_key(cfg: DictConfig) -> str:

@@ -163,6 +163,65 @@ def test_points_inside_one_image_only_are_carved_with_min_views_2():
     assert carve(proj, masks, 0, min_views=1).tolist() == [False, True, False]
 
 
+def test_pixels_of_a_see_through_class_carve_like_background():
+    from intphys.points.extract import Projection, carve
+
+    # Two grid points, one view: point 0 lands on a glass pixel (class 3: the renderer
+    # found nothing behind the glass), point 1 on liquid (class 1) seen through it.
+    proj = Projection(pix=torch.tensor([[0, 1]]), inside=torch.tensor([[True, True]]))
+    masks = torch.tensor([[[3, 1]]])
+    assert carve(proj, masks, 0).tolist() == [True, True]
+    assert carve(proj, masks, 0, see_through=(3,)).tolist() == [False, True]
+    assert carve(proj, masks, 0, see_through=(2,)).tolist() == [True, True]     # another class: no effect
+
+
+def test_see_through_carving_removes_matter_seen_only_as_glass_and_keeps_the_rest():
+    """A dense blob the views see as glass (class 2, nothing behind it) beside a liquid
+    sphere (class 1): read as a glass-labelled cloud by default, carved away entirely
+    when class 2 is see-through; the liquid's points do not change."""
+    from intphys.points.extract import Projection
+
+    liquid_sphere, blob = SPHERES
+    K, E = rig()
+    # As the renderer labels glass: the liquid wherever a ray reaches it (through the glass
+    # or not), the glass class only where the ray meets nothing else.
+    liquid_masks, blob_masks = sphere_masks(K, E, [liquid_sphere]), sphere_masks(K, E, [blob])
+    masks = torch.where(liquid_masks > 0, liquid_masks, blob_masks)
+    views = SourceViews(torch.zeros(1, 6, 1, 1, 1), K[None], E[None], (RES, RES))
+
+    def read(ex):
+        return ex.frame(SphereField(), views, masks, Projection.of(ex.points, K, E, (RES, RES)), camera_centres(E))
+
+    plain, glass = read(extractor()), read(extractor(see_through=(2,)))
+    def in_sphere(points, sphere):
+        return np.linalg.norm(points - np.array(sphere[0]), axis=-1) < sphere[1]
+
+    assert in_sphere(plain.points, blob).sum() > 20 and in_sphere(glass.points, blob).sum() == 0
+    plain_liquid, glass_liquid = plain.points[plain.class_id == 1], glass.points[glass.class_id == 1]
+    # By default some of the blob's voxels take the liquid's label (every view that sees
+    # them shows the liquid "through the glass"): the false liquid this option removes.
+    assert in_sphere(plain_liquid, blob).any()
+    assert in_sphere(glass_liquid, liquid_sphere).all()
+    # The liquid's own voxels stay, but for a few on its rim whose pixel (64 x 64) shows
+    # only the blob.
+    true_liquid = {tuple(p) for p in plain_liquid[in_sphere(plain_liquid, liquid_sphere)]}
+    assert {tuple(p) for p in glass_liquid} <= true_liquid and len(glass_liquid) >= 0.99 * len(true_liquid)
+
+
+def test_see_through_glass_picks_the_scenarios_translucent_classes():
+    from intphys.points.stage import see_through_classes
+
+    classes = ["background", "fluid", "source_container", "target_container"]
+    cfg = OmegaConf.create({"perception": {"readout": {"see_through_glass": True}},
+                            "scenario": {"render": {"opacity": {"source_container": 0.4, "target_container": 1.0}}}})
+    assert see_through_classes(cfg, classes) == (2,)          # an opacity of 1 is opaque
+    cfg.perception.readout.see_through_glass = False
+    assert see_through_classes(cfg, classes) == ()
+    cfg.perception.readout.see_through_glass = True
+    cfg.scenario.render = None                                 # no translucent class (GranularPush)
+    assert see_through_classes(cfg, classes) == ()
+
+
 def test_isolated_voxels_are_the_ones_without_enough_same_class_neighbours():
     """A 3x3x3 block of class 1 (corner voxels: 7 neighbours, centre: 26), one stray
     voxel of class 1 two cells away, and a class-2 voxel touching the block (no class-2
