@@ -76,6 +76,7 @@ def test_unknown_scenario_names_the_available_options():
     ("perception.train.max_epochs", 0, "perception.train.max_epochs=0"),
     ("perception.readout.threshold", 1.0, "perception.readout.threshold=1.0"),
     ("perception.readout.min_views", 0, "perception.readout.min_views=0"),
+    ("perception.readout.see_through_glass", "yes", "perception.readout.see_through_glass='yes'"),
     ("dynamics.data.horizon", 1000, "dynamics.data.horizon=1000"),
     ("dynamics.module._target_", "intphys.dynamics.module.NoModule", "dynamics.module._target_='intphys.dynamics.module.NoModule'"),
     ("perception.data._target_", "nowhere.DataModule", "perception.data._target_='nowhere.DataModule'"),

@@ -121,13 +121,15 @@ def test_only_granular_push_trains_its_particle_baseline_on_burn_in_windows(make
     assert forced.dynamics.data.burn_in is False
 
 
-def test_the_isolated_voxel_filter_off_keeps_the_clouds_cached_before_it(make_cfg):
+@pytest.mark.parametrize("key, other", [("min_neighbours", 3), ("see_through_glass", "true")])
+def test_read_out_keys_added_later_keep_the_clouds_cached_before_them(make_cfg, key, other):
+    """At its old behaviour a later read-out key enters no points key; any other value does."""
     from omegaconf import open_dict
 
-    from intphys.shared.paths import points_key
+    from intphys.shared.paths import READOUT_KEYS_HASHED_ONLY_WHEN_SET, points_key
 
-    base, without = make_cfg([]), make_cfg([])
+    base, without = make_cfg([f"perception.readout.{key}={READOUT_KEYS_HASHED_ONLY_WHEN_SET[key]}"]), make_cfg([])
     with open_dict(without):
-        del without.perception.readout["min_neighbours"]
+        del without.perception.readout[key]
     assert points_key(base) == points_key(without)
-    assert points_key(make_cfg(["perception.readout.min_neighbours=3"])) != points_key(base)
+    assert points_key(make_cfg([f"perception.readout.{key}={other}"])) != points_key(base)
