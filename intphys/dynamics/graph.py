@@ -9,7 +9,8 @@ are known, so nothing needs to be predicted for them; they only send (momentum
 passing). Two edge kinds:
 
 - free -> free within ``radius`` (no self edges),
-- shape -> free within ``radius``.
+- shape -> free within ``shape_radius`` (default ``radius``: the reach at which a falling
+  point sees the floor it lands on within one step).
 
 Each receiver keeps at most ``max_neighbours`` senders per kind (the nearest ones), so
 memory is bounded however dense a cloud gets. Everything is vectorised over points;
@@ -61,31 +62,36 @@ def squared_distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def radius_neighbours(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float, max_neighbours: int,
-                      exclude_self: bool = False, split_at: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                      exclude_self: bool = False, split_at: int | None = None,
+                      split_radius: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Pairs (i, j) with |recv_pos[i] - send_pos[j]| <= radius, at most ``max_neighbours``
     nearest j per i.
 
     recv_pos (R, 3), send_pos (Q, 3) of one sample. ``exclude_self`` drops i == j (the
     receivers are the first R senders). ``split_at`` s makes senders [0, s) and [s, Q) two
-    kinds, each capped at ``max_neighbours`` on its own. Returns (recv index (E,), send
-    index (E,)), sorted by i, then j. Only receivers with more senders in reach than the
-    cap pay for a top-k (with the paper's density, a few per cent of them).
+    kinds, each capped at ``max_neighbours`` on its own; ``split_radius`` (default
+    ``radius``) is the reach of the second kind. Returns (recv index (E,), send index
+    (E,)), sorted by i, then j. Only receivers with more senders in reach than the cap pay
+    for a top-k (with the paper's density, a few per cent of them).
     """
     dev = recv_pos.device
     empty = torch.zeros(0, dtype=torch.long, device=dev)
     R, Q = len(recv_pos), len(send_pos)
     if R == 0 or Q == 0 or max_neighbours <= 0:
         return empty, empty
-    kinds = [(0, Q)] if split_at is None else [(0, split_at), (split_at, Q)]
     r2 = float(radius) ** 2
+    kinds = [(0, Q, r2)] if split_at is None else [
+        (0, split_at, r2), (split_at, Q, float(radius if split_radius is None else split_radius) ** 2)]
     out_r, out_s = [], []
     for start in range(0, R, _ROW_CHUNK):
         d2 = squared_distances(recv_pos[start:start + _ROW_CHUNK], send_pos)
         if exclude_self:
             # An infinite self distance is never within the radius nor among the k nearest.
             d2[torch.arange(len(d2), device=dev), torch.arange(start, start + len(d2), device=dev)] = float("inf")
-        within = d2 <= r2
-        for c0, c1 in kinds:
+        within = torch.empty_like(d2, dtype=torch.bool)
+        for c0, c1, reach2 in kinds:
+            within[:, c0:c1] = d2[:, c0:c1] <= reach2
+        for c0, c1, reach2 in kinds:
             k = min(max_neighbours, c1 - c0)
             if k == c1 - c0:
                 continue
@@ -94,7 +100,7 @@ def radius_neighbours(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: fl
                 # Cap: of each crowded receiver keep only its k nearest senders of this kind.
                 dist, cols = d2[crowded, c0:c1].topk(k, dim=1, largest=False)
                 keep = torch.zeros(len(crowded), c1 - c0, dtype=torch.bool, device=dev)
-                within[crowded, c0:c1] = keep.scatter_(1, cols, dist <= r2)
+                within[crowded, c0:c1] = keep.scatter_(1, cols, dist <= reach2)
         ri, s = within.nonzero(as_tuple=True)
         out_r.append(ri + start)
         out_s.append(s)
@@ -109,14 +115,15 @@ def _sample_slices(batch: torch.Tensor, n_samples: int) -> list[tuple[int, int]]
 
 
 def build_graph(free_pos: torch.Tensor, free_batch: torch.Tensor, shape_pos: torch.Tensor,
-                shape_batch: torch.Tensor, radius: float, max_neighbours: int, n_samples: int) -> Graph:
+                shape_batch: torch.Tensor, radius: float, max_neighbours: int, n_samples: int,
+                shape_radius: float | None = None) -> Graph:
     """The dynamics graph of a packed batch.
 
     free_pos (N, 3), free_batch (N,) sample of each free point (sorted); shape_pos (S, 3),
     shape_batch (S,) likewise. Node v < N is free point v, node N + s is shape point s.
-    Each free point gets at most ``max_neighbours`` free senders and as many shape
-    senders, all within ``radius``. Edges are sorted by receiver (the network sums
-    messages per receiver as contiguous segments).
+    Each free point gets at most ``max_neighbours`` free senders within ``radius`` and as
+    many shape senders within ``shape_radius`` (default ``radius``). Edges are sorted by
+    receiver (the network sums messages per receiver as contiguous segments).
     """
     N, S = len(free_pos), len(shape_pos)
     recv, send = [], []
@@ -130,7 +137,7 @@ def build_graph(free_pos: torch.Tensor, free_batch: torch.Tensor, shape_pos: tor
             # edges come out sorted by receiver, free senders before shape senders.
             senders = torch.cat([free_pos[f0:f1], shape_pos[s0:s1]])
             r, s = radius_neighbours(free_pos[f0:f1], senders, radius, max_neighbours, exclude_self=True,
-                                     split_at=f1 - f0 if s1 > s0 else None)
+                                     split_at=f1 - f0 if s1 > s0 else None, split_radius=shape_radius)
             recv += [r + f0]
             send += [torch.where(s < f1 - f0, s + f0, s - (f1 - f0) + N + s0)]
     dev = free_pos.device

@@ -126,6 +126,10 @@ class ParticleSimulator(nn.Module):
             the scene bounds, in units of ``radius`` and clipped at 1 (GNS's boundary
             feature): the table a pile rests on is such a wall, and without it a point
             only meets it when the position clamp stops it.
+        shape_radius: reach of the shape -> free edges, metres (default ``radius``). A
+            liquid falling 2.8 m/s covers 37 cm in a FluidPour step of 0.133 s, against
+            a radius of 8 cm: it meets the target's floor only after passing it. Edge
+            features stay in units of ``radius``.
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
     can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
     also buffers.
@@ -136,7 +140,8 @@ class ParticleSimulator(nn.Module):
                  bounds: Sequence[Sequence[float]],
                  rigid_link_radius: float | None = None, shape_spacing: float | None = None,
                  feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1,
-                 shape_velocities: bool = True, shape_pose: str = "current", boundary_features: bool = False):
+                 shape_velocities: bool = True, shape_pose: str = "current", boundary_features: bool = False,
+                 shape_radius: float | None = None):
         super().__init__()
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
@@ -154,6 +159,7 @@ class ParticleSimulator(nn.Module):
             "shape_velocities": bool(shape_velocities),
             "shape_pose": shape_pose,
             "boundary_features": bool(boundary_features),
+            "shape_radius": None if shape_radius is None else float(shape_radius),
         }
         # -1: the shape's pose of frame t+1 in the (n_s + 1)-frame window; -2: of frame t.
         self._pose_index = -1 if shape_pose == "next" else -2
@@ -164,6 +170,7 @@ class ParticleSimulator(nn.Module):
         self.materials = list(materials)
         self.n_history = int(n_history)
         self.max_neighbours = int(max_neighbours)
+        self.shape_radius = float(shape_radius) if shape_radius is not None else None
         self.n_types = len(self.materials) + 1
         self.shape_type = len(self.materials)
         self.rigid_type = self.materials.index("rigid") if "rigid" in self.materials else None
@@ -250,7 +257,7 @@ class ParticleSimulator(nn.Module):
         if N == 0:
             return state
         graph = build_graph(state.pos, state.batch, shape_window[self._pose_index], shape_batch, float(self.radius),
-                            self.max_neighbours, n_samples)
+                            self.max_neighbours, n_samples, shape_radius=self.shape_radius)
         # Shape points out of every free point's reach send nothing: leaving them out of
         # the network changes no output and saves their encoding and propagation.
         send, used = self._keep_sending_shapes(graph.send, N, shape_window.shape[1])

@@ -104,7 +104,8 @@ def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> P
         rigid_link_radius=g.rigid_link_radius * radius, shape_spacing=g.shape_spacing * radius,
         feature_clip=g.feature_clip, gravity=[0.0, 0.0, -1.0] if d.gravity_prior else None,
         frame_stride=frame_stride(cfg), shape_velocities=bool(d.shape_velocities),
-        shape_pose=str(d.shape_pose), boundary_features=bool(d.get("boundary_features", False)))
+        shape_pose=str(d.shape_pose), boundary_features=bool(d.get("boundary_features", False)),
+        shape_radius=None if g.get("shape_radius_scale", 1.0) == 1.0 else float(g.shape_radius_scale) * radius)
 
 
 def median_spacing(episodes: Sequence[EpisodeClouds], max_frames: int = 64) -> float | None:

@@ -282,6 +282,8 @@ def validate_dynamics(d: DictConfig) -> None:
     for key in ("delta_scale", "scale_delta_factor", "shape_spacing", "rigid_link_radius", "feature_clip"):
         _positive_float(g, key)
     _positive_int(g, "max_neighbours")
+    if "shape_radius_scale" in g:
+        _positive_float(g, "shape_radius_scale")
     for key in ("chamfer_weight", "spacing_weight", "emd_weight", "position_weight"):
         _non_negative_float(d.loss, key)
     _optional_positive_float(d.loss, "d_min_factor")

@@ -56,6 +56,25 @@ def test_two_sender_kinds_are_capped_separately():
     assert (d[r[sh], s[sh] - 30] <= kth[r[sh]] + 1e-7).all()
 
 
+def test_shape_senders_reach_as_far_as_their_own_radius():
+    """split_radius sets the second kind's reach alone: brute force for each kind, and a
+    liquid point 30 cm above a floor sees it with a 0.4 m shape reach, not with 0.08 m."""
+    g = torch.Generator().manual_seed(2)
+    a, shape = torch.rand(25, 3, generator=g), torch.rand(15, 3, generator=g)
+    r, s = radius_neighbours(a, torch.cat([a, shape]), 0.2, max_neighbours=100, exclude_self=True, split_at=25,
+                             split_radius=0.5)
+    pairs = set(zip(r.tolist(), s.tolist()))
+    assert {(i, j) for i, j in pairs if j < 25} == brute_pairs(a, a, 0.2, True)
+    assert {(i, j - 25) for i, j in pairs if j >= 25} == brute_pairs(a, shape, 0.5, False)
+    liquid = torch.tensor([[0.0, 0.0, 0.34]])
+    floor = torch.stack(torch.meshgrid(torch.linspace(-0.1, 0.1, 5), torch.linspace(-0.1, 0.1, 5),
+                                       torch.tensor([0.04]), indexing="ij"), -1).reshape(-1, 3)
+    one = torch.zeros(1, dtype=torch.long)
+    near = build_graph(liquid, one, floor, torch.zeros(25, dtype=torch.long), 0.08, 32, 1)
+    far = build_graph(liquid, one, floor, torch.zeros(25, dtype=torch.long), 0.08, 32, 1, shape_radius=0.4)
+    assert near.n_edges == 0 and far.n_edges == 25 and (far.send >= 1).all()
+
+
 def test_squared_distances_match_cdist_far_from_the_origin():
     g = torch.Generator().manual_seed(2)
     a, b = torch.rand(50, 3, generator=g), torch.rand(40, 3, generator=g)

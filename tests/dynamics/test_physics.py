@@ -274,3 +274,24 @@ def test_boundary_features_are_the_clipped_distances_to_the_walls():
         sim.node_features(torch.zeros(2, 3, 3), torch.zeros(2, dtype=torch.long))
     pts, cls, shapes = scene()
     assert torch.isfinite(rollout(sim.eval(), pts, cls, [shapes], horizon=3)).all()
+
+
+def test_a_longer_shape_reach_lets_a_point_feel_a_plate_it_could_not_before():
+    """shape_radius: a point 0.25 m above the plate (radius 0.1) gets no message from it by
+    default and moves differently once the plate's edges reach it; the checkpoint's
+    config rebuilds the reach; free-free edges keep the radius."""
+    from intphys.dynamics.physics import ParticleSimulator
+
+    plain = small_simulator().eval()
+    far = ParticleSimulator.from_config({**plain.config, "shape_radius": 0.3}).eval()
+    far.load_state_dict(plain.state_dict())
+    assert far.shape_radius == 0.3 and ParticleSimulator.from_config(far.config).shape_radius == 0.3
+    assert ParticleSimulator.from_config(plain.config).shape_radius is None
+    _, _, shapes = scene()
+    pts, cls = torch.tensor([[0.1, 0.1, 0.53]]), torch.ones(1, dtype=torch.long)   # 0.25 m above the plate
+    with torch.no_grad():
+        alone = rollout(plain, pts, cls, [shapes], horizon=1)
+        felt = rollout(far, pts, cls, [shapes], horizon=1)
+        no_plate = rollout(plain, pts, cls, [shapes[:, :0]], horizon=1)
+    torch.testing.assert_close(alone, no_plate)              # out of reach: as if there were no plate
+    assert (felt - alone).abs().max() > 1e-6
