@@ -6,7 +6,7 @@ import pytest
 from handmade import make_episode, still_pose
 
 from intphys.shared.episode import Episode
-from scripts.inferred_pour import PourSeries, pour_series, summarise
+from scripts.inferred_pour import PourSeries, pour_series, region_counts, summarise
 
 POUR = ["background", "fluid", "source_container", "target_container"]
 IN, OUT = [0.0, 0.0, 0.05], [0.0, 0.0, 0.30]      # inside the target's inner box / above it
@@ -40,3 +40,21 @@ def test_summary_of_the_last_frames_and_the_share_before_the_pour():
     assert s["last_mean_abs_difference"] == pytest.approx(0.5 * (0.2 + 0.1))
     assert s["inferred_share_before_pour"] == pytest.approx(0.2)     # frame 0 of both: (0.1 + 0.3) / 2
     assert np.isnan(s["last_correlation"])                           # two episodes are too few
+
+
+def test_region_counts_split_right_and_wrong_points_by_container():
+    """Source inner box 0.1 x 0.1 x 0.2 m at (0.5, 0, 0.5), target as above. Frame 0: two
+    particles in the source, 5 cm apart; inferred one point on the first, one 2 cm beside
+    it (right, within 3.5 cm) and one false point inside the empty target. The second
+    particle has no inferred point within 3.5 cm (5 and 5.4 cm)."""
+    src = [0.5, 0.0, 0.5]
+    sim = np.array([[src, [0.5, 0.0, 0.45]]])
+    ep = make_episode(sim, np.ones(2), POUR, {"target_container": still_pose([0, 0, 0.07], 1),
+                                              "source_container": still_pose(src, 1)},
+                      params={"target": [1.0, 1.0, 0.5], "source": [0.5, 0.5, 1.0]}, unit_m=0.2)
+    clouds = [(np.array([src, [0.52, 0.0, 0.5], IN]), np.array([1, 1, 1]))]
+    c = region_counts(ep, clouds, stride=1, radius=0.035)
+    assert c["source"].tolist() == [2, 2, 2, 1]
+    assert c["target"].tolist() == [1, 0, 0, 0]
+    assert c["elsewhere"].tolist() == [0, 0, 0, 0]
+    assert region_counts(ep, clouds, stride=1, radius=0.01)["source"].tolist() == [2, 1, 2, 1]
