@@ -3,7 +3,8 @@
 File ``<run dir>/eval/rollouts/<split>/<episode>.h5``, one group per method (``learned``,
 ``learned_bf16``, ``copy_last``, ...). Glossary: H rollout steps, N points::
 
-    /<method>/points    (H, N, 3) float32   predicted cloud; points[k] is frame start_frame + 1 + k
+    /<method>/points    (H, N, 3) float32   predicted cloud; points[k] is model step start_frame + 1 + k
+                                            (episode frame (start_frame + 1 + k) x dynamics.frame_stride)
     /<method>/class_id  (N,)      uint8     dataset class id of each point (same order every step)
 
 Attributes of each group: ``method``, ``episode``, ``split``, ``start_frame`` (0: every
