@@ -18,6 +18,10 @@ dynamics:
     input_noise_m: 0.001
   # The rollout score on the validation episodes picks best.ckpt: a one-step or two-step
   # loss does not see a whole-episode rollout drift, and this baseline may use the particles.
+  # The scene's reach of the shape edges (scenario.shape_radius_scale) was chosen for the
+  # model learned from inferred clouds; on particles it is not measured: the radius.
+  graph:
+    shape_radius_scale: 1.0
   checkpoint_metric: val/late_chamfer
   data:
     source: particles

@@ -28,7 +28,9 @@ graph:
   delta_scale: 1.0            # x scenario.delta (the neighbour-threshold ablations)
   scale_delta_factor: 1.0     # x scenario.delta, set by coarse scales (conf/scale/*.yaml)
   max_neighbours: 32          # per receiver and edge kind (free->free, shape->free)
-  shape_radius_scale: 1.0     # reach of the shape->free edges, x the radius (physics.py: shape_radius)
+  # Reach of the shape->free edges, x the radius (physics.py: shape_radius); a scene may set
+  # its own (scenario.shape_radius_scale: FluidPour).
+  shape_radius_scale: ${oc.select:scenario.shape_radius_scale,1.0}
   shape_spacing: 0.5          # thin shape surface points to one per (x delta) voxel
   rigid_link_radius: 1.0      # x delta: rigid points chained closer than this are one body
   feature_clip: 100.0         # bound on normalised velocities in and out

@@ -85,7 +85,8 @@ readout:
   # point. FPS keeps stray voxels first (extract.py).
   min_neighbours: 0
   # Carve through glass: a pixel of a translucent shape (scenario.render.opacity < 1) counts
-  # as background in step 2 of the read-out (intphys/points/extract.py).
-  see_through_glass: false
+  # as background in step 2 of the read-out (intphys/points/extract.py); a scene may set its
+  # own (scenario.see_through_glass: FluidPour).
+  see_through_glass: ${oc.select:scenario.see_through_glass,false}
   block: 65536                 # points per field call
   frames_per_encode: 8

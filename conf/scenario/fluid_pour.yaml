@@ -65,6 +65,15 @@ bounds_m: [[-0.45, -0.45, 0.0], [0.45, 0.45, 0.8]]   # simulation domain
 # translucent class (1 = opaque); the mask shows the object seen through the glass.
 render:
   opacity: {source_container: 0.4, target_container: 0.4}
+# The read-out carves through the glass (perception.readout.see_through_glass): by default the
+# target's inside read as liquid (23 % of its fluid points near a particle; 48 % with it). A
+# model trained on those clouds let the liquid fall through the target's floor: it lands at
+# 37 cm a model step, so the shape edges reach 5 radii (40 cm) to see the floor a step ahead.
+# Both together, validation late Chamfer 0.0811 +- 0.0034 -> 0.0749 +- 0.0036 over 3 seeds
+# (lower in each); test 0.53 x copy-last's from the same clouds, but higher in metres
+# (docs/dynamics.md, "The target's floor").
+see_through_glass: true
+shape_radius_scale: 5
 cameras:
   target_m: [-0.03, 0.0, 0.25]
   radius_m: 0.95
