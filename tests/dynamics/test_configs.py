@@ -95,11 +95,15 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     assert stage.build_module(base, small_simulator(), 0.01).hparams.thin_targets is None
     with pytest.raises(ConfigError, match=re.escape("dynamics.loss.thin_targets='every'; allowed: None | random | fps")):
         validate_dynamics(make_cfg(["dynamics.loss.thin_targets=every"]).dynamics)
-    with open_dict(without):
-        del without.dynamics.graph["shape_radius_scale"]
-    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
-    reach = make_cfg(["dynamics.graph.shape_radius_scale=5"])
-    assert stage.dynamics_key(reach, "p") != stage.dynamics_key(base, "p")
+    # FluidPour sets its own reach (scenario.shape_radius_scale): at the neutral 1.0 the key
+    # drops out, and FluidPour's 5 is another model.
+    neutral, without_reach = (make_cfg(["dynamics.graph.shape_radius_scale=1.0"]) for _ in range(2))
+    with open_dict(without_reach):
+        del without_reach.dynamics.graph["shape_radius_scale"]
+    assert stage.dynamics_key(neutral, "p") == stage.dynamics_key(without_reach, "p")
+    assert base.dynamics.graph.shape_radius_scale == 5
+    assert stage.dynamics_key(base, "p") != stage.dynamics_key(neutral, "p")
+    assert make_cfg(["scenario=granular_push"]).dynamics.graph.shape_radius_scale == 1.0
     with pytest.raises(ConfigError, match=re.escape("dynamics.graph.shape_radius_scale=0")):
         validate_dynamics(make_cfg(["dynamics.graph.shape_radius_scale=0"]).dynamics)
     # The thread count changes the speed, not the model.
