@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from intphys.generate.episodes import assemble_episode, make_engine
-from intphys.generate.raycast import MultiViewRenderer, render_opacity
+from intphys.generate.raycast import MultiViewRenderer
+from intphys.shared.config import render_opacity
 from intphys.generate.scenes import make_scene
 from intphys.shared.cameras import camera_rig
 from intphys.shared.compose import compose_config, scenario_names

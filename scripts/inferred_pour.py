@@ -12,8 +12,8 @@ inside the empty target). With ``--regions``, where the clouds are right and wro
 region (inside the source container, inside the target, elsewhere) the share of the
 inferred fluid points with a simulated fluid particle within ``--radius`` (precision)
 and the share of the particles with an inferred point within it (recall), over the
-validation and test episodes at every ``stride``-th frame. A dynamics model trained on the clouds can at best learn what
-they hold (docs/dynamics.md, "what limits FluidPour"). Reads the points stage's clouds
+validation and test episodes at every (2 x ``stride``)-th frame. A dynamics model
+trained on the clouds can at best learn what they hold (docs/dynamics.md, "what limits FluidPour"). Reads the points stage's clouds
 of the run the overrides name.
 """
 
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from intphys.evaluate.quantities import _attr, fraction_inside, inside_box, target_inner
+from intphys.evaluate.quantities import fraction_inside, inside_box, source_inner, target_inner
 from intphys.points.stage import points_dir
 from intphys.shared.compose import compose_run_config
 from intphys.shared.dataset import DatasetIndex
@@ -92,15 +92,13 @@ def region_counts(ep: Episode, clouds: list[tuple[np.ndarray, np.ndarray]], stri
     of a simulated fluid particle, simulated fluid particles, of them within ``radius``
     of an inferred fluid point] (4,) counts. A region is decided per point and frame."""
     fluid = ep.classes.index("fluid")
-    unit = float(_attr(ep, "unit_m"))
-    inner = {"source": np.asarray(_attr(ep, "params", "source"), dtype=np.float64) * unit, "target": target_inner(ep)}
+    inner = {"source": source_inner(ep), "target": target_inner(ep)}
     out = {r: np.zeros(4, dtype=np.int64) for r in REGIONS}
     for t in range(0, min(len(clouds), ep.n_frames), stride):
         sim = ep.positions[t][ep.class_id == fluid]
         inf = clouds[t][0][clouds[t][1] == fluid]
         near_sim = cKDTree(sim).query(inf)[0] <= radius if len(sim) and len(inf) else np.zeros(len(inf), bool)
         near_inf = cKDTree(inf).query(sim)[0] <= radius if len(sim) and len(inf) else np.zeros(len(sim), bool)
-
         poses = {name: np.asarray(ep.shapes[f"{name}_container"]["pose"][t], dtype=np.float64) for name in inner}
         r_inf, r_sim = _regions(inf, poses, inner), _regions(sim, poses, inner)
         for k, name in enumerate(REGIONS):
@@ -127,6 +125,7 @@ def main(argv=None) -> None:
     cfg = compose_run_config(["scenario=fluid_pour", *args.overrides])
     index = DatasetIndex.from_config(cfg)
     series = {}
+    totals = {r: np.zeros(4, dtype=np.int64) for r in REGIONS}
     print("| episode | split | inferred share in the target, per frame | simulator's | fluid points, first / last |")
     print("|---|---|---|---|---|")
     for split in ("train", "val", "test", "extrapolate"):
@@ -134,6 +133,9 @@ def main(argv=None) -> None:
             ep = read_episode(path, images=False)
             clouds = read_point_clouds(points_dir(cfg) / path.name)[0]
             s = series[path.stem] = pour_series(ep, clouds, args.stride)
+            if args.regions and split in ("val", "test"):
+                for r, c in region_counts(ep, clouds, 2 * args.stride, args.radius).items():
+                    totals[r] += c
             print(f"| {path.stem} | {split} | {_row(s.inferred)} | {_row(s.simulated)} | "
                   f"{int(s.counts[0])} / {int(s.counts[-1])} |")
     summary = summarise(series)
@@ -142,13 +144,6 @@ def main(argv=None) -> None:
           f"correlation {summary['last_correlation']:.2f}, mean |difference| {summary['last_mean_abs_difference']:.3f}; "
           f"inferred share before the pour {summary['inferred_share_before_pour']:.3f}")
     if args.regions:
-        totals = {r: np.zeros(4, dtype=np.int64) for r in REGIONS}
-        for split in ("val", "test"):
-            for path in index.episode_paths(split):
-                counts = region_counts(read_episode(path, images=False),
-                                       read_point_clouds(points_dir(cfg) / path.name)[0], 2 * args.stride, args.radius)
-                for r in REGIONS:
-                    totals[r] += counts[r]
         print(f"\nval + test, every {2 * args.stride}th frame, within {args.radius * 100:.1f} cm:")
         print("| region | inferred fluid points | near a particle (precision) | particles | near an inferred point (recall) |")
         print("|---|---|---|---|---|")

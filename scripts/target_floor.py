@@ -20,9 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from intphys.dynamics.stage import frame_stride
-from intphys.evaluate.quantities import inside_box, target_inner
+from intphys.evaluate.quantities import box_frame, target_inner
 from intphys.evaluate.rollout_files import read_rollouts
-from intphys.generate.geometry import quat_to_matrix
 from intphys.shared.compose import compose_run_config
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import Episode, read_episode
@@ -42,11 +41,13 @@ def floor_shares(points: np.ndarray, pose: np.ndarray, inner: np.ndarray) -> Flo
     """points (K, 3) of fluid; pose (7,) of the target; inner (3,) its inner size (m)."""
     if len(points) == 0:
         return FloorShares(np.nan, np.nan, np.nan)
-    local = (points - pose[:3]) @ quat_to_matrix(pose[3:])        # the target's frame, centre at 0
+    local = box_frame(points, pose)                                     # the target's frame, centre at 0
     over = (np.abs(local[:, :2]) <= inner[:2] / 2).all(axis=1)
     below = local[:, 2] < -inner[2] / 2
+    inside = over & (np.abs(local[:, 2]) <= inner[2] / 2)
     return FloorShares(float(over.mean()), float(below[over].mean()) if over.any() else np.nan,
-                       float(inside_box(points, pose, inner).mean()))
+                       float(inside.mean()))
+
 
 
 def episode_shares(ep: Episode, points: np.ndarray, class_id: np.ndarray, start_frame: int = 0

@@ -84,11 +84,15 @@ def _poses(ep: Episode, shape: str, steps: int) -> np.ndarray:
     return np.asarray(ep.shapes[shape]["pose"][1:steps + 1], dtype=np.float64)
 
 
+def box_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """``points (K, 3)`` in the frame of ``pose (7,)`` (position, quaternion wxyz): (K, 3)."""
+    return (points - pose[:3]) @ quat_to_matrix(pose[3:])    # row form of R^T (p - t)
+
+
 def inside_box(points: np.ndarray, pose: np.ndarray, inner: np.ndarray) -> np.ndarray:
     """(K,) bool: ``points (K, 3)`` inside the box of size ``inner (3,)`` centred at the
-    position of ``pose (7,)`` (position, quaternion wxyz), in the pose's frame."""
-    local = (points - pose[:3]) @ quat_to_matrix(pose[3:])   # row form of R^T (p - t)
-    return (np.abs(local) <= np.asarray(inner) / 2).all(axis=1)
+    position of ``pose (7,)``, in the pose's frame."""
+    return (np.abs(box_frame(points, pose)) <= np.asarray(inner) / 2).all(axis=1)
 
 
 def fraction_inside(frames: np.ndarray | Sequence[np.ndarray], poses: np.ndarray, inner: np.ndarray) -> np.ndarray:
@@ -126,6 +130,12 @@ def target_inner(ep: Episode) -> np.ndarray:
     """(3,) inner size (m) of FluidPour's target container: the setting's ``target``
     (paper units) x ``unit_m``."""
     return np.asarray(_attr(ep, "params", "target"), dtype=np.float64) * float(_attr(ep, "unit_m"))
+
+
+def source_inner(ep: Episode) -> np.ndarray:
+    """(3,) inner size (m) of FluidPour's source container: the setting's ``source``
+    (paper units) x ``unit_m``."""
+    return np.asarray(_attr(ep, "params", "source"), dtype=np.float64) * float(_attr(ep, "unit_m"))
 
 
 def poured_fraction(ep: Episode, start: np.ndarray, pred: np.ndarray, pred_class: np.ndarray) -> QuantitySeries:

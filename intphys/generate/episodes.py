@@ -19,7 +19,8 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from intphys.generate.geometry import cube_points, quat_to_matrix, sample_box_surfaces, transform
-from intphys.generate.raycast import MultiViewRenderer, boxes_mesh, render_opacity, spheres_mesh
+from intphys.generate.raycast import MultiViewRenderer, boxes_mesh, spheres_mesh
+from intphys.shared.config import render_opacity
 from intphys.generate.scenes import SettingSpec, make_scene, shape_poses
 from intphys.generate.stability import check_episode
 from intphys.shared.cameras import camera_rig

@@ -77,12 +77,6 @@ def table_mesh(half_extent: float = 2.0) -> Mesh:
     return Mesh(0, v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32))
 
 
-def render_opacity(scenario) -> dict[str, float]:
-    """The scenario's ``render.opacity`` as {class name: opacity}; {} = everything opaque."""
-    r = scenario.get("render") or {}
-    return {str(k): float(v) for k, v in (r.get("opacity") or {}).items()}
-
-
 class MultiViewRenderer:
     """Renders RGB (V, H, W, 3) uint8, mask (V, H, W) uint8 and depth (V, H, W) float32.
 

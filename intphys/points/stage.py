@@ -21,7 +21,7 @@ from omegaconf import DictConfig
 from intphys.perception.stage import load_trained
 from intphys.points.extract import Grid, PointExtractor
 from intphys.points.quality import chamfer_by_class
-from intphys.shared.config import fps_ratio
+from intphys.shared.config import fps_ratio, render_opacity
 from intphys.shared.dataset import SPLIT_NAMES, DatasetIndex, write_json_atomic
 from intphys.shared.episode import read_episode
 from intphys.shared.locks import key_lock
@@ -43,8 +43,7 @@ def see_through_classes(cfg: DictConfig, classes: list[str]) -> tuple[int, ...]:
     scenario's translucent classes (``scenario.render.opacity`` below 1); else none."""
     if not cfg.perception.readout.get("see_through_glass", False):
         return ()
-    opacity = (cfg.scenario.get("render") or {}).get("opacity") or {}
-    return tuple(classes.index(str(name)) for name, a in opacity.items() if float(a) < 1.0)
+    return tuple(classes.index(name) for name, a in render_opacity(cfg.scenario).items() if a < 1.0)
 
 
 def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:

@@ -558,6 +558,12 @@ def grid_voxel_m(sc: DictConfig, scale: DictConfig) -> float:
     return grid_extent_m(sc) / grid_resolution(sc, scale)
 
 
+def render_opacity(scenario) -> dict[str, float]:
+    """The scenario's ``render.opacity`` as {class name: opacity}; {} = everything opaque."""
+    r = scenario.get("render") or {}
+    return {str(k): float(v) for k, v in (r.get("opacity") or {}).items()}
+
+
 def fps_ratio(sc: DictConfig, scale: DictConfig) -> float:
     """Share of the read-out points farthest point sampling keeps: the scene's (paper)
     ratio x the scale's ``fps_ratio_factor`` (the scene's own for this scale, when its
