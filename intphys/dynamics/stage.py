@@ -254,7 +254,10 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
                "val_loss": metrics.get("val/loss"), "vel_scale": vel_scale, "radius_m": radius_m(cfg),
                "d_min_m": d_min,
                "val_motion_ratio": metrics.get("val/motion_ratio"), "val_late_chamfer": metrics.get("val/late_chamfer"),
-               "materials": index.materials, "source": source}
+               "materials": index.materials, "source": source,
+               # Training is bit-identical for one thread count, not across counts (the
+               # reductions' order differs): this is the count that reproduces the model.
+               "torch_threads": torch.get_num_threads()}
     log.info("dynamics: %.1f s, average neighbours %.1f, val loss %s", train_time,
              summary["avg_neighbours"] or 0.0, summary["val_loss"])
     if fast:

@@ -119,7 +119,8 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, ckpt_dir: Pa
                "val_psnr": metrics.get("val/psnr"), "val_psnr_const": metrics.get("val/psnr_const"),
                "val_mask_iou": metrics.get("val/mask_iou"), "val_loss": metrics.get("val/loss"),
                "epochs": trainer.current_epoch, "steps": trainer.global_step,
-               "views": dm.n_views, "train_frames": len(dm.train_set)}
+               "views": dm.n_views, "train_frames": len(dm.train_set),
+               "torch_threads": torch.get_num_threads()}
     if best:
         write_json_atomic(done, summary)
     log.info("[perception] %d steps in %.1f s; held-out-view PSNR %.2f dB (constant colour %.2f dB), mask IoU %.3f",

@@ -100,6 +100,27 @@ def test_step_budget_stops_training_and_rollout_score_picks_the_checkpoint(synth
     assert float(monitor["best_model_score"]) == pytest.approx(min(late), rel=1e-5)
 
 
+def test_training_twice_gives_bit_identical_weights(synthetic):
+    """The same config trained a second time from scratch, with the same torch thread
+    count, gives the same weights to the bit (seeded windows, noise and sampling); the
+    summary records that thread count, which reproducing a model needs (across counts the
+    reductions run in another order and the weights drift apart)."""
+    import shutil
+
+    cfg = synthetic("fluid_pour", ["dynamics.max_steps=5", "dynamics.epochs=3", "+trainer.limit_train_batches=3"])
+    first = stage.run(cfg)
+    weights = torch.load(first["checkpoint"], map_location="cpu", weights_only=False)["state_dict"]
+    shutil.rmtree(Path(first["checkpoint"]).parent)
+    second = stage.run(cfg)
+    again = torch.load(second["checkpoint"], map_location="cpu", weights_only=False)["state_dict"]
+    assert second["torch_threads"] == first["torch_threads"] == torch.get_num_threads()
+    assert second["steps"] == first["steps"] == 5
+    assert weights.keys() == again.keys()
+    changed = [k for k in weights if not torch.equal(weights[k], again[k])]
+    assert not changed, f"weights differ between two identical runs: {changed[:5]}"
+    assert second["val_loss"] == first["val_loss"]
+
+
 def test_an_epoch_cap_below_the_step_budget_is_said_at_start(synthetic, caplog):
     assert stage.epoch_cap_warning(840, 200, 3).startswith("dynamics.max_steps=840 will not be reached")
     assert "at step 600" in stage.epoch_cap_warning(840, 200, 3) and "at least 280" in stage.epoch_cap_warning(840, 200, 3)

@@ -106,7 +106,7 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
                "forward_best_step": fwd["best_step"], "readout_threshold": threshold,
                "readout_threshold_chamfer": {str(k): v for k, v in threshold_scores.items()},
                "materials": index.materials, "source": SOURCE_KEY,
-               "avg_neighbours": None}
+               "avg_neighbours": None, "torch_threads": torch.get_num_threads()}
     write_json_atomic(summary_path, summary)
     log.info("NeRF-dy: autoencoder %d steps in %.1f s (val PSNR %.2f dB, class accuracy %.3f); forward model "
              "latent error %.4f against copy-last's %.4f (validation, whole episodes)", summary["steps"],
