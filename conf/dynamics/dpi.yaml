@@ -23,6 +23,7 @@ network:
   encoder_final_relu: true    # false: the encoders end linear (another architecture, network.py)
   layer_norm: false           # GNS-style LayerNorm on encodings, edge effects, node updates
   global_context: false       # a per-sample latent fed to every node update: reach across the whole graph in one step (network.py)
+  zero_init_output: false     # the decoder's last layer starts at 0: an untrained model predicts no acceleration
 
 graph:
   delta_scale: 1.0            # x scenario.delta (the neighbour-threshold ablations)

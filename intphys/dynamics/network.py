@@ -87,6 +87,8 @@ class EncodePropagateDecode(nn.Module):
         layer_norm: LayerNorm on the encodings, edge effects and node updates (GNS style).
         global_context: a per-graph latent fed to every node update (module docstring);
             ``forward`` then needs ``batch`` and ``n_graphs``.
+        zero_init_output: the decoder's last layer starts at zero, so the untrained network
+            outputs 0 for every node (no acceleration: the matter keeps its velocity).
 
     ``matmul_dtype`` (runtime attribute, not saved; default float32) is the dtype of the
     inference kernels' matrix products (``torch.bfloat16``: the CPU's AMX / AVX-512 BF16).
@@ -94,7 +96,7 @@ class EncodePropagateDecode(nn.Module):
 
     def __init__(self, node_in: int, edge_in: int, out: int, hidden: int = 150, steps: int = 2,
                  encoder_layers: int = 3, encoder_final_relu: bool = True, layer_norm: bool = False,
-                 global_context: bool = False):
+                 global_context: bool = False, zero_init_output: bool = False):
         super().__init__()
         if steps < 1:
             raise ValueError(f"steps={steps}; allowed: an integer >= 1")
@@ -108,6 +110,11 @@ class EncodePropagateDecode(nn.Module):
         if self.global_context:
             self.context_propagator = Propagator(2, hidden)                                               # P_g
         self.decoder = mlp(hidden, hidden, out, 2, final_relu=False)
+        if zero_init_output:
+            # A deep untrained network sends rollouts from rest to the scene bounds, where the
+            # position clamp passes no gradient; starting at zero output it starts at rest.
+            nn.init.zeros_(self.decoder[-1].weight)
+            nn.init.zeros_(self.decoder[-1].bias)
         self.layer_norm = bool(layer_norm)
         # One norm per place, shared across steps like the propagators; Identity (no
         # parameters, so checkpoints without LayerNorm are unchanged) when off.

@@ -278,6 +278,8 @@ def validate_dynamics(d: DictConfig) -> None:
         _positive_int(d.network, key)
     for key in ("encoder_final_relu", "layer_norm", "global_context"):
         _bool(d.network, key)
+    if "zero_init_output" in d.network:
+        _bool(d.network, "zero_init_output")
     g = d.graph
     for key in ("delta_scale", "scale_delta_factor", "shape_spacing", "rigid_link_radius", "feature_clip"):
         _positive_float(g, key)

@@ -243,3 +243,21 @@ def test_global_context_off_keeps_the_parameters_of_older_checkpoints():
     assert not any("context" in n for n in names)
     on = EncodePropagateDecode(7, 5, 3, hidden=16, global_context=True)
     assert on.node_propagator.linear.in_features == 4 * 16
+
+
+def test_zero_init_output_starts_at_zero_and_still_learns():
+    """``zero_init_output``: the untrained network outputs 0 for every node, whatever the
+    depth, and its last layer still gets a gradient (it is not frozen at zero)."""
+    x_v, x_e, recv, send = random_graph()
+    net = EncodePropagateDecode(7, 5, 3, hidden=16, steps=10, layer_norm=True, zero_init_output=True)
+    out = net(x_v, x_e, recv, send)
+    assert out.shape == (30, 3) and torch.count_nonzero(out) == 0
+    (out * torch.randn_like(out)).sum().backward()
+    assert torch.count_nonzero(net.decoder[-1].weight.grad) > 0
+    # Off (the default), the same seed gives the usual non-zero output and the same parameters.
+    torch.manual_seed(0)
+    off = EncodePropagateDecode(7, 5, 3, hidden=16)
+    torch.manual_seed(0)
+    on = EncodePropagateDecode(7, 5, 3, hidden=16, zero_init_output=True)
+    assert torch.count_nonzero(off(x_v, x_e, recv, send)) > 0
+    assert set(off.state_dict()) == set(on.state_dict())
