@@ -276,10 +276,8 @@ def validate_dynamics(d: DictConfig) -> None:
     _one_of(d, "shape_pose", SHAPE_POSES)
     for key in ("hidden", "steps", "encoder_layers"):
         _positive_int(d.network, key)
-    for key in ("encoder_final_relu", "layer_norm", "global_context"):
+    for key in ("encoder_final_relu", "layer_norm", "global_context", "zero_init_output"):
         _bool(d.network, key)
-    if "zero_init_output" in d.network:
-        _bool(d.network, "zero_init_output")
     g = d.graph
     for key in ("delta_scale", "scale_delta_factor", "shape_spacing", "rigid_link_radius", "feature_clip"):
         _positive_float(g, key)
