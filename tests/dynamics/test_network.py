@@ -254,10 +254,13 @@ def test_zero_init_output_starts_at_zero_and_still_learns():
     assert out.shape == (30, 3) and torch.count_nonzero(out) == 0
     (out * torch.randn_like(out)).sum().backward()
     assert torch.count_nonzero(net.decoder[-1].weight.grad) > 0
-    # Off (the default), the same seed gives the usual non-zero output and the same parameters.
+    # Off (the default), the same seed gives the usual non-zero output; on, it changes only
+    # the decoder's last layer (same parameter names, every other value the same).
     torch.manual_seed(0)
     off = EncodePropagateDecode(7, 5, 3, hidden=16)
     torch.manual_seed(0)
     on = EncodePropagateDecode(7, 5, 3, hidden=16, zero_init_output=True)
     assert torch.count_nonzero(off(x_v, x_e, recv, send)) > 0
     assert set(off.state_dict()) == set(on.state_dict())
+    last = {f"decoder.{len(off.decoder) - 1}.weight", f"decoder.{len(off.decoder) - 1}.bias"}
+    assert all(torch.equal(v, on.state_dict()[k]) for k, v in off.state_dict().items() if k not in last)
