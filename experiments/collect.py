@@ -43,9 +43,11 @@ from intphys.evaluate.plots import MATERIAL_COLOURS, error_vs_runtime  # noqa: E
 from intphys.shared.dataset import GENERATE_RUN_ONLY_KEYS  # noqa: E402
 from intphys.shared.paths import KEYS_NOT_HASHED  # noqa: E402
 
-# Overrides that name what a row already shows (its scene and method), the sweep itself, or
-# what is averaged (the seed).
-NOT_A_SETTING = ("seed", "scenario", "baseline", "experiment")
+# Overrides that name what a row already shows (its scene and method), the sweep itself,
+# what is averaged (the seed), or which stages a run ran: a single run's folder that holds
+# an evaluation says ``stage=evaluate`` (its model was trained by an earlier
+# ``stage=dynamics`` run of the same keys), a sweep's job nothing (``stage=all``).
+NOT_A_SETTING = ("seed", "scenario", "baseline", "experiment", "stage")
 # Overrides that change how fast a job runs or where it writes, not what it computes
 # (they enter no cache key): jobs that differ only in them are the same setting.
 RUN_ONLY = ({f"dynamics.{k}" for k in KEYS_NOT_HASHED} | {f"generate.{k}" for k in GENERATE_RUN_ONLY_KEYS}

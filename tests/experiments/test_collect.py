@@ -121,6 +121,9 @@ def test_a_setting_names_what_the_jobs_set_besides_scene_method_and_seed():
     # What only sets speed or places (in no cache key) is not a setting either.
     assert setting_label({"seed": "0", "dynamics.num_threads": "1", "generate.workers": "4",
                           "paths.cache_dir": "/scratch"}) == "default"
+    # Nor which stages ran: single runs collected together (stage=evaluate after a
+    # stage=dynamics run) are the sweep's jobs (stage=all) of the same keys.
+    assert setting_label({"stage": "evaluate", "seed": "2", "dynamics.frame_stride": "2"}) == "dynamics.frame_stride=2"
     assert setting_label({"ablation": "no_spacing", "seed": "1", "dynamics.network.steps": "3"}) == \
         "ablation=no_spacing dynamics.network.steps=3"
 
