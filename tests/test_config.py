@@ -64,6 +64,7 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.max_steps", 0, "dynamics.max_steps=0"),
     ("dynamics.checkpoint_metric", "val/psnr", "dynamics.checkpoint_metric='val/psnr'"),
     ("dynamics.shape_pose", "previous", "dynamics.shape_pose='previous'"),
+    ("dynamics.bounds_gradient", "soft", "dynamics.bounds_gradient='soft'"),
     ("dynamics.network.global_context", "yes", "dynamics.network.global_context='yes'"),
     ("dynamics.network.zero_init_output", 1, "dynamics.network.zero_init_output=1"),
     ("perception.encoder.backbone", "vgg16", "perception.encoder.backbone='vgg16'"),

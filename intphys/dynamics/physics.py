@@ -58,7 +58,7 @@ from torch import nn
 
 from intphys.dynamics.graph import build_graph, connected_components
 from intphys.dynamics.rigid import rigid_projection
-from intphys.shared.config import SHAPE_POSES
+from intphys.shared.config import BOUNDS_GRADIENTS, SHAPE_POSES
 from intphys.shared.materials import class_materials
 
 
@@ -130,6 +130,12 @@ class ParticleSimulator(nn.Module):
             liquid falling 2.8 m/s covers 37 cm in a FluidPour step of 0.133 s, against
             a radius of 8 cm: it meets the target's floor only after passing it. Edge
             features stay in units of ``radius``.
+        bounds_gradient: ``none``: the clamp into the bounds passes no gradient along a
+            clamped axis, so a prediction that overshoots the table (or falls through a
+            container onto it) is never told how far it overshot; ``straight_through``:
+            the forward pass still clamps, the backward pass treats the clamp as the
+            identity, so the loss against targets inside the bounds reaches the
+            displacement that overshot. Only training sees a difference.
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
     can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
     also buffers.
@@ -141,10 +147,12 @@ class ParticleSimulator(nn.Module):
                  rigid_link_radius: float | None = None, shape_spacing: float | None = None,
                  feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1,
                  shape_velocities: bool = True, shape_pose: str = "current", boundary_features: bool = False,
-                 shape_radius: float | None = None):
+                 shape_radius: float | None = None, bounds_gradient: str = "none"):
         super().__init__()
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
+        if bounds_gradient not in BOUNDS_GRADIENTS:
+            raise ValueError(f"bounds_gradient={bounds_gradient!r}; allowed: {', '.join(BOUNDS_GRADIENTS)}")
         if shape_pose not in SHAPE_POSES:
             raise ValueError(f"shape_pose={shape_pose!r}; allowed: {', '.join(SHAPE_POSES)}")
         self.config = {
@@ -160,7 +168,9 @@ class ParticleSimulator(nn.Module):
             "shape_pose": shape_pose,
             "boundary_features": bool(boundary_features),
             "shape_radius": None if shape_radius is None else float(shape_radius),
+            "bounds_gradient": bounds_gradient,
         }
+        self.bounds_gradient = bounds_gradient
         # -1: the shape's pose of frame t+1 in the (n_s + 1)-frame window; -2: of frame t.
         self._pose_index = -1 if shape_pose == "next" else -2
         if int(frame_stride) < 1:
@@ -281,13 +291,17 @@ class ParticleSimulator(nn.Module):
                 disp[rigid] = rigid_projection(state.pos[rigid], disp[rigid], state.body[rigid])
         moved = state.pos + disp
         new_pos = torch.maximum(torch.minimum(moved, self.bounds[1]), self.bounds[0])
+        hit = new_pos != moved
+        if self.bounds_gradient == "straight_through":
+            # The clamped value exactly (x - x.detach() is 0), the identity's gradient.
+            new_pos = new_pos.detach() + (moved - moved.detach())
         if info is not None:
             info.n_edges.append(graph.n_edges)
             info.n_free.append(N)
-            info.n_clamped += int((new_pos != moved).any(-1).sum())
+            info.n_clamped += int(hit.any(-1).sum())
         # A point stopped by a bound keeps no velocity along that axis (an inelastic wall):
         # its clamped jump is not a velocity to carry on with.
-        new_vel = (torch.where(new_pos != moved, 0.0, new_pos - state.pos) / self.vel_scale)[:, None]
+        new_vel = (torch.where(hit, 0.0, new_pos - state.pos) / self.vel_scale)[:, None]
         return replace(state, pos=new_pos, hist=torch.cat([state.hist[:, 1:], new_vel], dim=1))
 
     @staticmethod

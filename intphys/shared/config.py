@@ -262,6 +262,8 @@ CHECKPOINT_METRICS = ("val/loss", "val/late_chamfer")
 THIN_TARGETS = (None, "random", "fps")
 # dynamics.shape_pose: the frame whose shape pose builds the graph of a step (physics.py).
 SHAPE_POSES = ("current", "next")
+# How the training gradient passes the position clamp into the scene bounds (physics.py).
+BOUNDS_GRADIENTS = ("none", "straight_through")
 
 
 def validate_dynamics(d: DictConfig) -> None:
@@ -274,6 +276,7 @@ def validate_dynamics(d: DictConfig) -> None:
     _bool(d, "shape_velocities")
     _bool(d, "boundary_features")
     _one_of(d, "shape_pose", SHAPE_POSES)
+    _one_of(d, "bounds_gradient", BOUNDS_GRADIENTS)
     for key in ("hidden", "steps", "encoder_layers"):
         _positive_int(d.network, key)
     for key in ("encoder_final_relu", "layer_norm", "global_context", "zero_init_output"):

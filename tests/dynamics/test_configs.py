@@ -87,6 +87,11 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     assert (stage.dynamics_key(make_cfg(["dynamics.network.global_context=true"]), "p")
             != stage.dynamics_key(base, "p"))
     with open_dict(without):
+        del without.dynamics["bounds_gradient"]
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
+    straight = make_cfg(["dynamics.bounds_gradient=straight_through"])
+    assert stage.dynamics_key(straight, "p") != stage.dynamics_key(base, "p")
+    with open_dict(without):
         del without.dynamics.network["zero_init_output"]
     assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
     assert (stage.dynamics_key(make_cfg(["dynamics.network.zero_init_output=true"]), "p")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from omegaconf import open_dict
 
 from intphys.dynamics import stage
 from intphys.shared.dataset import DatasetIndex
@@ -186,7 +187,6 @@ def test_d_min_follows_the_spacing_of_the_training_clouds(toy_dataset):
     spacing = stage.median_spacing(dm.episodes("train"))
     assert spacing and spacing > 0
     assert stage.spacing_threshold(cfg, dm) == pytest.approx(cfg.dynamics.loss.d_min_factor * spacing)
-    from omegaconf import open_dict
     with open_dict(cfg):
         cfg.dynamics.loss.d_min_factor = None
     from intphys.shared.config import d_min_m
@@ -203,3 +203,13 @@ def test_frame_stride_windows_step_over_frames(toy_dataset):
     sim = stage.build_simulator(cfg, index, vel_scale=1.0)
     assert sim.frame_stride == 3
     assert sim.config["acc_scale"] == pytest.approx(stage.acceleration_scale(3 * cfg.scenario.frame_dt))
+
+
+def test_the_simulator_takes_the_bounds_gradient_from_the_config(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.bounds_gradient=straight_through"])
+    index, _ = datamodule(cfg, points)
+    sim = stage.build_simulator(cfg, index, vel_scale=1.0)
+    assert sim.bounds_gradient == "straight_through" and sim.config["bounds_gradient"] == "straight_through"
+    with open_dict(cfg):
+        del cfg.dynamics["bounds_gradient"]             # a config from before the key
+    assert stage.build_simulator(cfg, index, vel_scale=1.0).bounds_gradient == "none"

@@ -295,3 +295,29 @@ def test_a_longer_shape_reach_lets_a_point_feel_a_plate_it_could_not_before():
         no_plate = rollout(plain, pts, cls, [shapes[:, :0]], horizon=1)
     torch.testing.assert_close(alone, no_plate)              # out of reach: as if there were no plate
     assert (felt - alone).abs().max() > 1e-6
+
+
+def test_straight_through_bounds_let_a_loss_reach_a_point_that_fell_through_the_table():
+    """A point falling 3 cm a step from 1 cm above the table: the clamp stops it at z = 0
+    either way; only the straight-through clamp lets a loss on its height (its target
+    rests 2 cm up) reach the network, and in the direction that makes it fall less."""
+    bounds = [[-1.0, -1.0, 0.0], [1.0, 1.0, 1.0]]
+    pts = torch.tensor([[0.0, 0.0, 0.01]])
+    far_plate = torch.tensor([[[0.9, 0.9, 0.5]]]).expand(4, 1, 3)     # out of reach: no edges
+    falling = torch.tensor([0.0, 0.0, -3.0]).expand(1, 3, 3)          # vel_scale 0.01: 3 cm a step down
+    preds, grads = {}, {}
+    for mode in ("none", "straight_through"):
+        sim = small_simulator(bounds=bounds, bounds_gradient=mode)
+        state = sim.init_state(pts, torch.zeros(1, dtype=torch.long), torch.zeros(1, dtype=torch.long), falling)
+        (pred,) = sim.rollout(state, far_plate, torch.zeros(1, dtype=torch.long), 1, horizon=1)
+        (pred[0, 2] - 0.02).square().backward()
+        preds[mode], grads[mode] = pred.detach(), sim.network.decoder[-1].bias.grad[2].item()
+    torch.testing.assert_close(preds["none"], preds["straight_through"], rtol=0, atol=0)
+    assert preds["none"][0, 2].item() == 0.0
+    assert grads["none"] == 0.0
+    assert grads["straight_through"] < 0.0         # raising the output (less fall) lowers the loss
+
+
+def test_bounds_gradient_must_be_a_known_mode():
+    with pytest.raises(ValueError, match="bounds_gradient='soft'; allowed: none, straight_through"):
+        small_simulator(bounds_gradient="soft")
