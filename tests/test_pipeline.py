@@ -47,6 +47,18 @@ def test_stage_all_at_tiny_scale(tmp_path, genesis_cache):
                   "eval.stiff_cases=[]"], tmp_path)
     assert r2.returncode == 0, r2.stderr[-3000:]
     assert "episodes generated 0," in r2.stdout
+    # The cache moved (another disk): the summaries name their checkpoints by the old
+    # absolute path, and the evaluation finds them beside the summaries.
+    moved = genesis_cache / "moved"
+    (genesis_cache / "cache").rename(moved)
+    try:
+        r3 = run_cli(["stage=evaluate", "scale=tiny", f"paths.cache_dir={moved}",
+                      f"hydra.run.dir={tmp_path / 'moved_run'}", "eval.stiff_cases=[]"], tmp_path)
+    finally:
+        moved.rename(genesis_cache / "cache")
+    assert r3.returncode == 0, r3.stdout[-2000:] + r3.stderr[-3000:]
+    assert json.loads((tmp_path / "moved_run" / "eval" / "metrics.json").read_text())["dynamics_checkpoint"] \
+        .startswith(str(moved))
 
 
 def test_a_stage_without_its_inputs_says_which_command_makes_them(tmp_path):

@@ -62,7 +62,7 @@ from intphys.evaluate.summary import (
 from intphys.shared.config import ConfigError
 from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
 from intphys.shared.episode import Episode, read_episode
-from intphys.shared.paths import dynamics_key, existing_points_dir, perception_dir
+from intphys.shared.paths import dynamics_key, existing_points_dir, perception_dir, recorded_file
 from intphys.shared.points_io import read_point_clouds
 
 log = logging.getLogger("intphys.evaluate")
@@ -75,7 +75,9 @@ def dynamics_summary(cfg: DictConfig, index: DatasetIndex) -> dict:
     if not path.exists():
         raise MissingStageOutput(f"no trained dynamics model at {path.parent}. "
                                  f"Make it with: {make_command('dynamics', cfg)}")
-    return json.loads(path.read_text())
+    summary = json.loads(path.read_text())
+    summary["checkpoint"] = str(recorded_file(summary["checkpoint"], path.parent))
+    return summary
 
 
 def model_source_key(cfg: DictConfig) -> str:

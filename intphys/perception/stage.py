@@ -29,7 +29,7 @@ from intphys.perception.module import PerceptionModule
 from intphys.shared.config import grid_extent_m, grid_voxel_m
 from intphys.shared.dataset import DatasetIndex, MissingStageOutput, make_command, write_json_atomic
 from intphys.shared.locks import key_lock
-from intphys.shared.paths import perception_dir, perception_key
+from intphys.shared.paths import perception_dir, perception_key, recorded_file
 from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint, save_fast_dev_run
 
 log = logging.getLogger("intphys.perception")
@@ -136,6 +136,7 @@ def load_trained(cfg: DictConfig, map_location="cpu") -> tuple[torch.nn.Module, 
     if not done.exists():
         raise MissingStageOutput(f"no trained perception model at {ckpt_dir}. Make it with: {make_command('perception', cfg)}")
     ckpt = json.loads(done.read_text())["checkpoint"]
+    ckpt = str(recorded_file(ckpt, ckpt_dir)) if ckpt else ckpt
     if not ckpt or not Path(ckpt).exists():
         raise MissingStageOutput(f"perception checkpoint {ckpt} is missing. Make it with: {make_command('perception', cfg)}")
     module = build_module(cfg)

@@ -34,7 +34,7 @@ from intphys.shared.dataset import DatasetIndex, write_json_atomic
 from intphys.shared.episode import open_episode
 from intphys.shared.locks import key_lock
 from intphys.shared.materials import class_materials
-from intphys.shared.paths import autoencoder_key, dynamics_key
+from intphys.shared.paths import autoencoder_key, dynamics_key, recorded_file
 from intphys.shared.training import load_checkpoint, make_trainer, resume_checkpoint, save_fast_dev_run
 
 log = logging.getLogger("intphys.dynamics")
@@ -124,6 +124,7 @@ def train_autoencoder(cfg: DictConfig, index: DatasetIndex, model: NerfDy, out_d
     done = out_dir / AUTOENCODER_DONE
     if done.exists() and not fast:
         ae = json.loads(done.read_text())
+        ae["autoencoder_checkpoint"] = str(recorded_file(ae["autoencoder_checkpoint"], out_dir))
         state = load_checkpoint(ae["autoencoder_checkpoint"])["state_dict"]
         model.load_state_dict({k.removeprefix("model."): v for k, v in state.items() if k.startswith("model.")})
         log.info("NeRF-dy autoencoder reused: %s", ae["autoencoder_checkpoint"])
