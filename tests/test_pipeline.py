@@ -62,10 +62,13 @@ def test_stage_all_at_tiny_scale(tmp_path, genesis_cache):
 
 
 def test_a_stage_without_its_inputs_says_which_command_makes_them(tmp_path):
-    r = run_cli(["stage=dynamics", "scale=tiny", f"paths.cache_dir={tmp_path / 'empty'}",
+    r = run_cli(["stage=dynamics", "scale=tiny", f"paths.cache_dir={tmp_path / 'empty'}", "seed=1",
                  f"hydra.run.dir={tmp_path / 'run'}"], tmp_path, timeout=300)
     assert r.returncode == 3
-    assert "python run.py stage=generate scenario=fluid_pour scale=tiny" in r.stderr
+    # The run's own overrides come with it (the seed picks the model, the cache where it
+    # goes); its run folder does not.
+    assert (f"python run.py stage=generate scenario=fluid_pour scale=tiny paths.cache_dir={tmp_path / 'empty'} "
+            "seed=1\n") in r.stderr
 
 
 def test_generate_from_the_command_line_prints_where_the_data_is(tmp_path):

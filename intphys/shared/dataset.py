@@ -62,8 +62,22 @@ def write_json_atomic(path: Path, obj) -> None:
 
 
 def make_command(stage: str, cfg: DictConfig) -> str:
-    """The command that makes stage ``stage``'s output for this run (quoted in errors)."""
-    return f"python run.py stage={stage} scenario={cfg.scenario.name} scale={cfg.scale.name}"
+    """The command that makes stage ``stage``'s output for this run (quoted in errors): the
+    scene and scale, then this run's other command-line overrides (the seed, a baseline, a
+    cache folder: they pick which output the stage must make), its run folder left out."""
+    extra = [o for o in command_line_overrides()
+             if o.lstrip("+~").split("=", 1)[0] not in ("stage", "scenario", "scale")
+             and not o.lstrip("+~").startswith("hydra.")]
+    return " ".join(["python run.py", f"stage={stage}", f"scenario={cfg.scenario.name}", f"scale={cfg.scale.name}",
+                     *extra])
+
+
+def command_line_overrides() -> list[str]:
+    """The running Hydra job's overrides (a multirun job's include its sweep values);
+    none outside a Hydra run (a config composed in code)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
 
 
 @dataclass
