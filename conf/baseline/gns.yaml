@@ -23,6 +23,8 @@ dynamics:
   # model learned from inferred clouds; on particles it is not measured: the radius.
   graph:
     shape_radius_scale: 1.0
+  # So was the scene's gradient through the bounds' clamp (scenario.bounds_gradient).
+  bounds_gradient: none
   checkpoint_metric: val/late_chamfer
   data:
     source: particles

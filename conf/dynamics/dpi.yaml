@@ -11,7 +11,10 @@ n_history: 3                  # n_s: velocities per node (shape points carry the
 shape_velocities: true        # momentum passing: shape points carry their velocities (false: the no_momentum ablation)
 shape_pose: current           # where shape points sit in the graph of step t -> t+1: current (frame t, DPI-Net) | next (frame t+1, the known action; physics.py)
 boundary_features: false      # each node's distance to the six walls of the bounds, clipped at delta (GNS; physics.py)
-bounds_gradient: none         # none: a point clamped into the bounds passes no gradient along the clamped axis | straight_through (physics.py)
+# How the loss reaches a point the clamp into the bounds stopped: none (no gradient along the
+# clamped axis) | straight_through (the clamp's gradient is the identity; physics.py); a scene
+# may set its own (scenario.bounds_gradient: FluidPour).
+bounds_gradient: ${oc.select:scenario.bounds_gradient,none}
 gravity_prior: false          # add the known gravity to the predicted acceleration (physics.py)
 frame_stride: 1               # s: episode frames one model step spans (frames 0, s, 2s, ... are used)
 

@@ -74,6 +74,13 @@ render:
 # (docs/dynamics.md, "The target's floor").
 see_through_glass: true
 shape_radius_scale: 5
+# Liquid that falls through the target's floor lands on the table, where the clamp into the
+# bounds stops it and, by default, passes the loss no gradient along z: the model is never
+# told it went too low. The straight-through clamp passes it (docs/dynamics.md, "The
+# target's floor, straight through"): validation late Chamfer 0.0822 -> 0.0796 over 3 seeds
+# (lower or level in each), test poured-fraction error 0.238 -> 0.167, and no seed left with
+# the target drained (seed 0: 0.68 x copy-last's -> 0.20 x).
+bounds_gradient: straight_through
 cameras:
   target_m: [-0.03, 0.0, 0.25]
   radius_m: 0.95

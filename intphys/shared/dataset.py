@@ -35,7 +35,8 @@ class MissingStageOutput(FileNotFoundError):
 # ``scene`` (the class path) is left out too: the scene's name (in the key) already says which
 # class built the data, and the path moved once without changing a byte of it.
 MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities", "dynamics_epochs", "scene",
-                            "gt_particles", "fps_ratio_factor", "see_through_glass", "shape_radius_scale")
+                            "gt_particles", "fps_ratio_factor", "see_through_glass", "shape_radius_scale",
+                            "bounds_gradient")
 # ``generate`` entries that say how to run the generation, not what it makes.
 GENERATE_RUN_ONLY_KEYS = ("workers",)
 

@@ -86,11 +86,14 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     assert "global_context" in base.dynamics.network           # popped from a copy, not from the config
     assert (stage.dynamics_key(make_cfg(["dynamics.network.global_context=true"]), "p")
             != stage.dynamics_key(base, "p"))
-    with open_dict(without):
-        del without.dynamics["bounds_gradient"]
-    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
-    straight = make_cfg(["dynamics.bounds_gradient=straight_through"])
-    assert stage.dynamics_key(straight, "p") != stage.dynamics_key(base, "p")
+    # (FluidPour, the default scene, sets bounds_gradient: its neutral value is none.)
+    clamped, straight = make_cfg(["dynamics.bounds_gradient=none"]), make_cfg([])
+    assert straight.dynamics.bounds_gradient == "straight_through"
+    unset = clamped.copy()
+    with open_dict(unset):
+        del unset.dynamics["bounds_gradient"]
+    assert stage.dynamics_key(clamped, "p") == stage.dynamics_key(unset, "p")
+    assert stage.dynamics_key(straight, "p") != stage.dynamics_key(clamped, "p")
     with open_dict(without):
         del without.dynamics.network["zero_init_output"]
     assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
@@ -140,6 +143,24 @@ def test_only_granular_push_trains_its_particle_baseline_on_burn_in_windows(make
     assert (pour.burn_in, pour.horizon) == (False, 2)
     forced = make_cfg(["scenario=granular_push", "baseline=gt_particles", "dynamics.data.burn_in=false"])
     assert forced.dynamics.data.burn_in is False
+
+
+def test_fluid_pour_passes_the_loss_through_the_bounds_clamp_and_only_its_learned_models_do(make_cfg):
+    """scenario.bounds_gradient: FluidPour's models from inferred clouds train with the
+    straight-through clamp; its particle baselines and the other scenes keep none; the
+    dataset key does not see the entry."""
+    from intphys.shared.dataset import generation_key
+
+    def mode(*o):
+        return make_cfg(list(o)).dynamics.bounds_gradient
+    assert mode("scenario=fluid_pour") == "straight_through"
+    assert mode("scenario=fluid_pour", "baseline=gns_inferred") == "straight_through"
+    assert mode("scenario=fluid_pour", "baseline=gt_particles") == "none"
+    assert mode("scenario=fluid_pour", "baseline=gns") == "none"
+    assert mode("scenario=granular_push") == mode("scenario=fluid_cube_shake") == "none"
+    assert mode("scenario=fluid_pour", "dynamics.bounds_gradient=none") == "none"
+    assert generation_key(make_cfg(["scenario=fluid_pour", "scenario.bounds_gradient=none"])) == \
+        generation_key(make_cfg(["scenario=fluid_pour"]))
 
 
 @pytest.mark.parametrize("key, other", [("min_neighbours", 3), ("see_through_glass", "true")])
