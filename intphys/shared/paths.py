@@ -22,15 +22,14 @@ from intphys.shared.dataset import DatasetIndex, MissingStageOutput, generation_
 from intphys.shared.keys import config_key
 from intphys.shared.training import fast_dev_run_suffix
 
+
 def recorded_file(recorded: str | Path, folder: Path) -> Path:
     """A file a stage's summary names by its absolute path (``"checkpoint"``), found again
-    after the cache was moved or copied (another disk, a cluster's scratch): the recorded
-    path if it exists, else the file of that name in ``folder``, the summary's own folder,
-    where every stage writes the checkpoints it records. Neither: the recorded path (the
-    caller's error names it)."""
+    after the cache was moved or copied (another disk, a cluster's scratch): the file of
+    that name in ``folder``, the summary's own folder, where every stage writes the
+    checkpoints it records (so a copy reads its own files, not the original's); else the
+    recorded path (the caller's error names it)."""
     path = Path(recorded)
-    if path.exists():
-        return path
     here = Path(folder) / path.name
     return here if here.exists() else path
 
