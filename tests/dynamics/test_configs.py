@@ -89,7 +89,7 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     # (FluidPour, the default scene, sets bounds_gradient: its neutral value is none.)
     clamped, straight = make_cfg(["dynamics.bounds_gradient=none"]), make_cfg([])
     assert straight.dynamics.bounds_gradient == "straight_through"
-    unset = clamped.copy()
+    unset = make_cfg(["dynamics.bounds_gradient=none"])
     with open_dict(unset):
         del unset.dynamics["bounds_gradient"]
     assert stage.dynamics_key(clamped, "p") == stage.dynamics_key(unset, "p")
