@@ -115,6 +115,23 @@ def test_same_seed_same_arrays():
 
 
 @pytest.mark.slow
+def test_a_stored_episode_is_simulated_again_from_its_own_stream(datasets):
+    """``experiments.sim_twin`` rebuilds a stored episode's setting, substeps and random
+    stream: the rerun gives back the stored grains, and a pusher moved by 0.1 mm gives a
+    twin that differs, by little (docs/dynamics.md, "The simulator against itself")."""
+    from experiments.sim_twin import simulate_twins
+
+    cfg, _ = datasets["granular_push"]
+    path = DatasetIndex.from_config(cfg).episode_paths("train")[0]
+    stored = read_episode(path, images=False).positions
+    twins = simulate_twins(cfg, path, ["rerun", "pusher"], 1e-4, {})
+    n = twins["rerun"].shape[1]
+    np.testing.assert_allclose(twins["rerun"], stored[:, :n], atol=1e-5, err_msg=path.name)
+    moved = np.abs(twins["pusher"] - stored[:, :n]).max()
+    assert 0.0 < moved < 0.01, moved
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", [["generate.speed_factor=2.0"], ["generate.substep_multiplier=0.5"]],
                          ids=["twice_action_speed", "twice_time_step"])
 @pytest.mark.parametrize("scenario", SCENES)
