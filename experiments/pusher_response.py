@@ -11,6 +11,13 @@ evaluation rollout starts. The table gives the mean displacement along the matte
 mean motion in that step, binned by each particle's distance to the nearest shape
 point, against the simulator's. A model that moves the matter with observed history
 and not from rest has learned persistence, not the shapes' push (docs/dynamics.md).
+
+``--one-step`` prints instead, per model step k of the episodes (every step, moving or
+not), the mean distance of each particle's one-step prediction from the simulator's
+true history (teacher-forced) to its true position at k + 1, next to two references
+that know no physics: constant velocity (each particle repeats its last displacement)
+and rest (it stays). A simulator of the matter beats both at every k; a model that is
+worse than constant velocity where the matter stops keeps it moving after the push.
 """
 
 from __future__ import annotations
@@ -65,6 +72,43 @@ def step_response(model, points: np.ndarray, class_id: np.ndarray, shapes: list[
     return out
 
 
+def one_step_errors(model, points: np.ndarray, class_id: np.ndarray, shapes: list[np.ndarray]) -> np.ndarray:
+    """(T' - 1, 3) per model step k: mean particle distance to the truth at k + 1 of
+    (model from the true history, constant velocity, rest). points (T', N, 3) at the
+    model's frames, class_id (N,), shapes per shape (T', M_i, 3)."""
+    n_s = model.n_history
+    out = np.zeros((len(points) - 1, 3))
+    for k in range(len(points) - 1):
+        n_past = min(k, n_s)
+        window = [torch.from_numpy(s[k - n_past:k + 2]) for s in shapes]
+        pred = rollout(model, points[k], class_id, window, 1, n_past=n_past,
+                       init_history=observed_history(points, k, n_s))[0].numpy()
+        last = points[k] - points[k - 1] if k > 0 else np.zeros_like(points[k])
+        true = points[k + 1]
+        out[k] = [np.linalg.norm(c - true, axis=1).mean() for c in (pred, points[k] + last, points[k])]
+    return out
+
+
+def one_step_table(checkpoint: str | Path, split: str = "test", episodes: int = 6, max_particles: int = 300,
+                   seed: int = 0) -> np.ndarray:
+    """(K, 3) ``one_step_errors`` averaged over ``episodes`` episodes of ``split`` per step
+    index k (metres), episodes of different lengths pooled where they have step k."""
+    model = load_dynamics(checkpoint)
+    index = DatasetIndex.load(Path(checkpoint).resolve().parents[2])
+    rng = np.random.default_rng(seed)
+    per_episode = []
+    for path in index.episode_paths(split)[:episodes]:
+        ep = read_episode(path, images=False)
+        keep = rng.choice(ep.positions.shape[1], min(max_particles, ep.positions.shape[1]), replace=False)
+        points = ep.positions[::model.frame_stride, keep].astype(np.float32)
+        shapes = [ep.shapes[name]["points"][::model.frame_stride].astype(np.float32) for name in index.shapes]
+        per_episode.append(one_step_errors(model, points, ep.class_id[keep], shapes))
+    if not per_episode:
+        raise SystemExit(f"the {split} split has no episode")
+    K = max(len(e) for e in per_episode)
+    return np.array([np.mean([e[k] for e in per_episode if len(e) > k], axis=0) for k in range(K)])
+
+
 def response(checkpoint: str | Path, split: str = "train", episodes: int = 6, max_particles: int = 300,
              min_motion: float = 0.008, seed: int = 0) -> dict[str, np.ndarray]:
     """Per distance bin, the mean (observed, zero, simulator) displacement over the moving
@@ -96,7 +140,18 @@ def main(argv=None) -> None:
     ap.add_argument("--episodes", type=int, default=6)
     ap.add_argument("--max-particles", type=int, default=300)
     ap.add_argument("--min-motion", type=float, default=0.008, help="metres per model step")
+    ap.add_argument("--one-step", action="store_true",
+                    help="per step: teacher-forced one-step error against constant velocity and rest")
     args = ap.parse_args(argv)
+    if args.one_step:
+        errors = one_step_table(args.checkpoint, args.split, args.episodes, args.max_particles)
+        print("| model step | model, from the true history (mm) | constant velocity (mm) | rest (mm) |")
+        print("|---|---|---|---|")
+        for k, (model_err, const, rest) in enumerate(errors):
+            print(f"| {k} -> {k + 1} | {1000 * model_err:.1f} | {1000 * const:.1f} | {1000 * rest:.1f} |")
+        model_err, const, rest = errors.mean(0)
+        print(f"| mean | {1000 * model_err:.1f} | {1000 * const:.1f} | {1000 * rest:.1f} |")
+        return
     table = response(args.checkpoint, args.split, args.episodes, args.max_particles, args.min_motion)
     if not table:
         raise SystemExit(f"no step of the {args.split} split moves more than {args.min_motion} m")

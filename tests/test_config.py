@@ -93,6 +93,8 @@ def test_unknown_scenario_names_the_available_options():
     ("scale.gt_max_particles", -5, "scale.gt_max_particles=-5"),
     ("dynamics.module.figure_steps", -1, "dynamics.module.figure_steps=-1"),
     ("dynamics.module.observed_history", True, "dynamics.module.observed_history=true needs"),
+    ("dynamics.data.observed_windows", True, "dynamics.data.observed_windows=true needs dynamics.data.burn_in=true"),
+    ("dynamics.data.observed_windows", "yes", "dynamics.data.observed_windows='yes'"),
     ("dynamics.optimizer._target_", "torch.optim.Nope", "dynamics.optimizer._target_='torch.optim.Nope'"),
     ("dynamics.scheduler", {"_target_": "nope.Nope", "_partial_": True}, "dynamics.scheduler._target_='nope.Nope'"),
     ("perception.field.density_bias", "abc", "perception.field.density_bias='abc'"),

@@ -35,6 +35,7 @@ dynamics:
     # asks for burn-in windows (scenario.gt_particles; GranularPush: from frame 0, 3 steps).
     horizon: ${oc.select:scenario.gt_particles.horizon,2}
     burn_in: ${oc.select:scenario.gt_particles.burn_in,false}
+    observed_windows: ${oc.select:scenario.gt_particles.observed_windows,false}
   loss:
     chamfer_weight: 0.0
     spacing_weight: 0.0

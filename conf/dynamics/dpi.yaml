@@ -65,6 +65,7 @@ data:
   val_horizon: 10
   start_stride: 1             # spacing of rollout start frames
   burn_in: false              # start every window at frame 0, warm up to t0 without loss
+  observed_windows: false     # with burn_in (particles): also every window from the simulator's state at t0
   batch_size: 4
   max_particles: null         # cap for source=particles
   num_workers: 0

@@ -23,7 +23,14 @@ zero free-point history is the truth; inferred clouds have no correspondence, so
 window starting mid-pour from zero history would teach the model to start a falling
 stream from rest. With ``burn_in`` the model reaches t0 on its own predictions from
 frame 0 (no gradient), exactly as at test time, and learns from there. Batches then
-hold windows with the same t0 (``SameStartBatches``) so their warm-up runs as one batch.
+hold windows with the same warm-up W (``SameStartBatches``) so it runs as one batch.
+
+``observed_windows`` (with ``burn_in``, simulator particles only) adds, for every t0 > 0,
+the window that starts at t0 from the simulator's own state and observed history (W =
+0; the module's input noise applies), as the learned simulators train: the burn-in
+windows teach the start from rest and the correction of the model's own drift, these the
+one-step physics of true states, e.g. a pile that stops when the pusher does (docs/dynamics.md,
+"The oracle one step from the truth"). Validation keeps the burn-in windows only.
 
 Batches are *packed*: point tensors of the B samples are concatenated with a ``batch``
 vector (sample index per point), no padding. ``source="particles"`` serves the
@@ -156,20 +163,35 @@ def load_episode_clouds(episode_path: Path, points_path: Path | None, classes: S
 
 class RolloutWindows(Dataset):
     """Samples (episode, t0) for t0 = 0, stride, ... while t0 + H < T; with ``burn_in``
-    every sample starts at frame 0 (module docstring)."""
+    every sample starts at frame 0, and with ``observed_windows`` as well every t0 > 0
+    a second time from t0 itself (module docstring). ``items[i]`` is sample i's
+    (episode, t0), ``starts[i]`` its start frame s and ``warmups[i]`` = t0 - s."""
 
     def __init__(self, episodes: Sequence[EpisodeClouds], n_history: int, horizon: int, start_stride: int = 1,
-                 burn_in: bool = False):
+                 burn_in: bool = False, observed_windows: bool = False):
+        if observed_windows and not burn_in:
+            raise ValueError("observed_windows=True adds observed-history windows to burn-in windows: "
+                             "it needs burn_in=True")
         self.episodes = list(episodes)
         self.n_history, self.horizon = int(n_history), int(horizon)
-        self.burn_in = bool(burn_in)
-        # A window whose start cloud is empty has nothing to predict.
-        self.items = [(e, t0) for e, ep in enumerate(self.episodes)
-                      for t0 in range(0, ep.n_frames - self.horizon, max(1, int(start_stride)))
-                      if len(ep.frames[self.start_frame(t0)][0])]
+        self.burn_in, self.observed_windows = bool(burn_in), bool(observed_windows)
+        self.items: list[tuple[int, int]] = []
+        self.starts: list[int] = []
+        for e, ep in enumerate(self.episodes):
+            for t0 in range(0, ep.n_frames - self.horizon, max(1, int(start_stride))):
+                for start in self._starts(t0):
+                    if len(ep.frames[start][0]):        # an empty start cloud has nothing to predict
+                        self.items.append((e, t0))
+                        self.starts.append(start)
 
-    def start_frame(self, t0: int) -> int:
-        return 0 if self.burn_in else t0
+    def _starts(self, t0: int) -> tuple[int, ...]:
+        if not self.burn_in:
+            return (t0,)
+        return (0, t0) if self.observed_windows and t0 > 0 else (0,)
+
+    @property
+    def warmups(self) -> list[int]:
+        return [t0 - s for (_, t0), s in zip(self.items, self.starts)]
 
     def __len__(self) -> int:
         return len(self.items)
@@ -178,7 +200,7 @@ class RolloutWindows(Dataset):
         e, t0 = self.items[i]
         ep = self.episodes[e]
         H, n_s = self.horizon, self.n_history
-        start = self.start_frame(t0)
+        start = self.starts[i]
         pos, kind = ep.frames[start]
         frames = np.clip(np.arange(start + 1 - n_s, t0 + H + 1), 0, None)
         hist = None
@@ -233,13 +255,14 @@ def collate_rollouts(items: Sequence[dict]) -> dict:
 
 
 class SameStartBatches(BatchSampler):
-    """Batches of window indices that share their t0 (so burn-in warm-ups run batched).
+    """Batches of window indices that share their warm-up (so burn-in warm-ups run batched).
 
     The windows come from ``sampler`` (a ``SequentialSampler`` here; under DDP Lightning
     swaps in a ``DistributedSampler``, so each rank batches its own share). Each epoch
     shuffles the windows of every t0 (seeded, a new order per epoch), cuts them into
     batches of ``batch_size`` and shuffles the batches; without ``shuffle`` the order is
-    fixed (validation). ``t0s[i]``: the start frame of window ``i``.
+    fixed (validation). ``t0s[i]``: the warm-up of window ``i`` (its t0 for a burn-in
+    window, which starts at frame 0).
     """
 
     def __init__(self, sampler: Sampler, batch_size: int, drop_last: bool = False, *, t0s: Sequence[int],
@@ -311,7 +334,9 @@ class PointCloudDataModule(L.LightningDataModule):
         shape points, metres. max_particles: cap on particles for ``source="particles"``.
         burn_in: every window starts at frame 0 and warms up to its t0 without a loss
         (module docstring); validation windows too, so the validation loss measures the
-        rollouts the evaluation makes. frame_stride: s, the frames one model step spans
+        rollouts the evaluation makes. observed_windows: with burn_in and
+        source="particles", training also gets every window from the simulator's
+        state at its t0 (module docstring). frame_stride: s, the frames one model step spans
         (episodes keep frames 0, s, 2s, ...; horizons count model steps).
     When the dataset has no validation episodes the training episodes validate (logged).
     """
@@ -320,10 +345,14 @@ class PointCloudDataModule(L.LightningDataModule):
                  materials: Sequence[str], n_history: int, horizon: int, batch_size: int,
                  shape_spacing: float, source: str = "inferred", val_horizon: int | None = None,
                  start_stride: int = 1, max_particles: int | None = None, num_workers: int = 0, seed: int = 0,
-                 burn_in: bool = False, frame_stride: int = 1):
+                 burn_in: bool = False, frame_stride: int = 1, observed_windows: bool = False):
         super().__init__()
         if source not in SOURCES:
             raise ValueError(f"source={source!r}; allowed: {' | '.join(SOURCES)}")
+        if observed_windows and (not burn_in or source != "particles"):
+            raise ValueError(f"dynamics.data.observed_windows=true needs dynamics.data.burn_in=true and "
+                             f"source=particles (an observed history needs correspondence); got "
+                             f"burn_in={burn_in}, source={source!r}")
         self.index, self.points_dir = index, (Path(points_dir) if points_dir else None)
         self.classes, self.materials = list(classes), list(materials)
         self.n_history, self.horizon = int(n_history), int(horizon)
@@ -332,6 +361,7 @@ class PointCloudDataModule(L.LightningDataModule):
         self.shape_spacing, self.source = float(shape_spacing), source
         self.max_particles, self.num_workers, self.seed = max_particles, int(num_workers), int(seed)
         self.burn_in, self.frame_stride = bool(burn_in), int(frame_stride)
+        self.observed_windows = bool(observed_windows)
         self._cache: dict[str, list[EpisodeClouds]] = {}
 
     def episodes(self, split: str) -> list[EpisodeClouds]:
@@ -360,9 +390,9 @@ class PointCloudDataModule(L.LightningDataModule):
         if not self.episodes("train"):
             raise CorruptEpisodeError(f"dataset {self.index.root} has no training episodes")
 
-    def _windows(self, episodes, horizon: int) -> RolloutWindows:
+    def _windows(self, episodes, horizon: int, observed_windows: bool = False) -> RolloutWindows:
         """The episodes' rollout windows; a clear error when there are none."""
-        ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride, self.burn_in)
+        ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride, self.burn_in, observed_windows)
         if len(ds) == 0:
             frames = [e.n_frames for e in episodes]
             what = f"no {horizon}-step rollout windows with points at their start (frames: {frames}; " \
@@ -378,7 +408,7 @@ class PointCloudDataModule(L.LightningDataModule):
 
     def _loader(self, ds: RolloutWindows, shuffle: bool) -> DataLoader:
         if ds.burn_in:
-            batches = SameStartBatches(SequentialSampler(ds), self.batch_size, t0s=[t0 for _, t0 in ds.items],
+            batches = SameStartBatches(SequentialSampler(ds), self.batch_size, t0s=ds.warmups,
                                        shuffle=shuffle, seed=self.seed)
             return DataLoader(ds, batch_sampler=batches, collate_fn=collate_rollouts, num_workers=self.num_workers)
         g = torch.Generator().manual_seed(self.seed)
@@ -386,7 +416,7 @@ class PointCloudDataModule(L.LightningDataModule):
                           num_workers=self.num_workers, generator=g if shuffle else None)
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader(self._windows(self.episodes("train"), self.horizon), shuffle=True)
+        return self._loader(self._windows(self.episodes("train"), self.horizon, self.observed_windows), shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
         ds = RolloutWindows(self.val_episodes(), self.n_history, self.val_horizon, self.start_stride, self.burn_in)

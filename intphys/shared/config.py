@@ -296,6 +296,9 @@ def validate_dynamics(d: DictConfig) -> None:
     _bool(d.data, "burn_in")
     _bool(d.module, "observed_history")
     check_observed_history(d)
+    if "observed_windows" in d.data:
+        _bool(d.data, "observed_windows")
+        check_observed_windows(d)
     _non_negative_float(d.module, "input_noise_m")
     _positive_int(d.module, "figure_steps")
     _positive_int(d.data, "horizon")
@@ -358,6 +361,17 @@ def check_observed_history(d: DictConfig) -> None:
         raise ConfigError("invalid config: dynamics.module.observed_history=true needs "
                           "dynamics.data.source=particles (inferred clouds have no correspondence); "
                           "allowed with dynamics.data.source=inferred: false")
+
+
+def check_observed_windows(d: DictConfig) -> None:
+    """Windows from the simulator's observed state come on top of burn-in windows, and
+    only the simulator's particles have an observed history."""
+    if d.data.observed_windows and not (d.data.burn_in and d.data.source == "particles"
+                                        and d.module.observed_history):
+        raise ConfigError("invalid config: dynamics.data.observed_windows=true needs dynamics.data.burn_in=true, "
+                          "dynamics.data.source=particles and dynamics.module.observed_history=true (got "
+                          f"burn_in={d.data.burn_in}, source={d.data.source}, "
+                          f"observed_history={d.module.observed_history}); allowed otherwise: false")
 
 
 def validate_epochs(d: DictConfig, sc: DictConfig) -> None:

@@ -136,6 +136,49 @@ def test_burn_in_windows_start_at_frame_0_and_batch_by_start(toy_dataset):
     assert seen == len(ds)                                                  # every window once
 
 
+def test_observed_windows_add_every_window_from_the_simulators_state(toy_dataset):
+    over = ["scenario=granular_push", "baseline=gt_particles", "dynamics.data.burn_in=true"]
+    cfg, _ = toy_dataset(over, T=12)
+    _, plain = datamodule(cfg, None)
+    burn_in = plain.train_dataloader().dataset
+    with open_dict(cfg):
+        cfg.dynamics.data.observed_windows = True
+    _, dm = datamodule(cfg, None)
+    ds = dm.train_dataloader().dataset
+    # Each burn-in window once more from its own t0, except t0 = 0 (the same window).
+    n_t0_zero = sum(1 for _, t0 in burn_in.items if t0 == 0)
+    assert len(ds) == 2 * len(burn_in) - n_t0_zero
+    assert sorted(zip(ds.items, ds.starts)) == sorted(
+        [(it, 0) for it in burn_in.items] + [((e, t0), t0) for e, t0 in burn_in.items if t0 > 0])
+    i = next(i for i, ((e, t0), s) in enumerate(zip(ds.items, ds.starts)) if s == t0 == 3)
+    item, ep = ds[i], ds.episodes[ds.items[i][0]]
+    assert item["warmup"] == 0
+    np.testing.assert_array_equal(item["pos"].numpy(), ep.frames[3][0])          # the simulator's state at t0
+    np.testing.assert_allclose(item["hist"][:, -1].numpy(), ep.frames[3][0] - ep.frames[2][0], atol=1e-6)
+    np.testing.assert_array_equal(item["targets"][0][0].numpy(), ep.frames[4][0])
+    seen = 0
+    for batch in dm.train_dataloader():                 # one warm-up per batch, every window once
+        warm = {int(o.split("frames ")[1].split("-")[0]) for o in batch["origins"]}
+        assert batch["warmup"] == 0 or warm == {batch["warmup"]}
+        seen += batch["n_samples"]
+    assert seen == len(ds)
+    # Validation keeps the rollouts the evaluation makes: from frame 0 only.
+    val = dm.val_dataloader().dataset
+    assert set(val.starts) == {0}
+
+
+def test_observed_windows_need_burn_in_and_particles(toy_dataset):
+    from intphys.dynamics.data import PointCloudDataModule, RolloutWindows
+
+    with pytest.raises(ValueError, match="needs burn_in=True"):
+        RolloutWindows([], 3, 2, burn_in=False, observed_windows=True)
+    cfg, points = toy_dataset(["scenario=fluid_pour"], T=10)
+    index = DatasetIndex.from_config(cfg)
+    with pytest.raises(ValueError, match="observed_windows=true needs dynamics.data.burn_in=true and source=particles"):
+        PointCloudDataModule(index, points, index.classes, index.materials, 3, 2, 2, 0.01, source="inferred",
+                             burn_in=True, observed_windows=True)
+
+
 def test_same_start_batches_reshuffle_each_epoch(toy_dataset):
     from intphys.dynamics.data import SameStartBatches
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from experiments.pusher_response import bin_name, main, response, step_response
+from experiments.pusher_response import bin_name, main, one_step_errors, one_step_table, response, step_response
 from intphys.dynamics.inference import SIMULATOR_KEY
 from intphys.dynamics.physics import ParticleSimulator
 from intphys.shared.dataset import DatasetIndex
@@ -62,3 +62,32 @@ def test_the_table_from_a_checkpoint_and_its_dataset(pour, tmp_path, capsys):
     assert "| distance to the shapes | history: observed (mm)" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="no step of the train split moves more than 100.0 m"):
         main([str(ckpt), "--episodes", "1", "--min-motion", "100"])
+
+
+def test_persistence_is_constant_velocity_one_step_from_the_true_history():
+    model = persistence_model(["background", "granular", "pusher"], ["granular"])
+    T, speed = 6, 0.01
+    base = np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]], np.float32)
+    points = np.stack([base + [speed * t, 0, 0] for t in range(T)]).astype(np.float32)
+    plate = np.stack([np.array([[-0.01, 0.0, 0.0]]) + [speed * t, 0, 0] for t in range(T)]).astype(np.float32)
+    errors = one_step_errors(model, points, np.ones(2, np.int64), [plate])
+    assert errors.shape == (T - 1, 3)
+    # Step 0 has no past: model and constant velocity stay, one step of motion off.
+    np.testing.assert_allclose(errors[0], speed, atol=1e-6)
+    np.testing.assert_allclose(errors[1:, :2], 0.0, atol=1e-6)      # model = constant velocity = truth
+    np.testing.assert_allclose(errors[1:, 2], speed, atol=1e-6)     # rest is one step behind
+
+
+def test_the_one_step_table_from_a_checkpoint(pour, capsys):
+    index = DatasetIndex.from_config(pour)
+    model = persistence_model(index.classes, index.materials)
+    ckpt = index.root / "dynamics" / "persistence1" / "best.ckpt"
+    ckpt.parent.mkdir(parents=True)
+    torch.save({SIMULATOR_KEY: model.config,
+                "state_dict": {f"simulator.{k}": v for k, v in model.state_dict().items()}}, ckpt)
+    table = one_step_table(ckpt, split="train", episodes=2)
+    assert table.ndim == 2 and table.shape[1] == 3 and np.isfinite(table).all()
+    np.testing.assert_allclose(table[1:, 0], table[1:, 1], atol=1e-5)   # persistence is constant velocity
+    main([str(ckpt), "--split", "train", "--episodes", "1", "--one-step"])
+    out = capsys.readouterr().out
+    assert "| model step | model, from the true history (mm)" in out and "| mean |" in out
