@@ -15,6 +15,9 @@ boundary_features: false      # each node's distance to the six walls of the bou
 # clamped axis) | straight_through (the clamp's gradient is the identity; physics.py); a scene
 # may set its own (scenario.bounds_gradient: FluidPour).
 bounds_gradient: ${oc.select:scenario.bounds_gradient,none}
+# One normalised acceleration unit: gravity (g dt^2) or data (the training episodes' RMS
+# per-step acceleration: the particles' with correspondence, else the moving shapes').
+acceleration_unit: gravity
 gravity_prior: false          # add the known gravity to the predicted acceleration (physics.py)
 frame_stride: 1               # s: episode frames one model step spans (frames 0, s, 2s, ... are used)
 

@@ -322,6 +322,28 @@ def velocity_scale(episodes: Sequence[EpisodeClouds], floor: float) -> float:
     return max(float(np.sqrt(sq / n)) if n else 0.0, floor)
 
 
+def acceleration_rms(episodes: Sequence[EpisodeClouds], floor: float) -> float:
+    """RMS per-step acceleration |x_{t+1} - 2 x_t + x_{t-1}| (m/step^2) of ``episodes``.
+
+    With correspondence (the simulator's particles) it is the free matter's own; without
+    (inferred clouds) the moving shape points', as for ``velocity_scale``. ``floor``
+    guards data where nothing accelerates.
+    """
+    sq, n = 0.0, 0
+    for ep in episodes:
+        if ep.correspondence:
+            x = np.stack([f[0] for f in ep.frames]).astype(np.float64)   # (T, K, 3), same particles
+        else:
+            x = ep.shapes.astype(np.float64)                             # (T, S, 3)
+            x = x[:, np.abs(np.diff(x, axis=0)).max(axis=(0, 2)) > 0] if len(x) > 1 else x[:, :0]
+        if len(x) < 3 or x.shape[1] == 0:
+            continue
+        a = x[2:] - 2 * x[1:-1] + x[:-2]
+        sq += float((a ** 2).sum())
+        n += a.shape[0] * a.shape[1]
+    return max(float(np.sqrt(sq / n)) if n else 0.0, floor)
+
+
 class PointCloudDataModule(L.LightningDataModule):
     """Serves rollout windows of the train / val / test splits.
 

@@ -37,8 +37,10 @@ most recent velocity (the last history entry). Inertia is built in, so the netwo
 only learns the *change* of motion (gravity, contact, pressure); with the earlier
 x_{t+1} = x_t + vel_scale * output it had to reproduce each point's velocity from its
 history every step, and the pour was never learned (docs/dynamics.md). ``acc_scale``
-is g dt^2, the velocity change gravity gives in one frame (a physical unit known
-without looking at the data); ``gravity`` optionally adds the known gravity to a. For
+is by default g dt^2, the velocity change gravity gives in one step (a physical unit
+known without looking at the data), or the training data's RMS acceleration
+(``dynamics.acceleration_unit=data``, stage.py); ``gravity`` optionally adds the known
+gravity to a. For
 rigid materials the displacements of each body are projected on a rigid motion
 (``rigid.py``); positions are clamped into the scene bounds (the velocity along a
 clamped axis becomes 0) and the clamped count is reported. Normalised inputs and
@@ -110,7 +112,7 @@ class ParticleSimulator(nn.Module):
             one body; default ``radius``.
         shape_spacing: voxel size used to thin shape surface points, metres.
         feature_clip: bound on normalised inputs and outputs.
-        gravity: a known acceleration (3,) in normalised units (``acc_scale`` = g dt^2, so
+        gravity: a known acceleration (3,) in normalised units (with ``acc_scale`` = g dt^2,
             [0, 0, -1] is gravity) added to the network's output for every free point:
             unsupported matter falls without having to learn it, and the network learns
             the support (containers, pusher, neighbours) instead. None: no prior.

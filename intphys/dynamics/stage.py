@@ -33,7 +33,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from intphys.dynamics.data import EpisodeClouds, PointCloudDataModule, velocity_scale
+from intphys.dynamics.data import EpisodeClouds, PointCloudDataModule, acceleration_rms, velocity_scale
 from intphys.dynamics.inference import load_dynamics, rollout
 from intphys.dynamics.module import DynamicsModule
 from intphys.dynamics.nerf_dy import stage as nerf_dy_stage
@@ -93,16 +93,38 @@ def acceleration_scale(step_dt: float) -> float:
     return GRAVITY_M_S2 * float(step_dt) ** 2
 
 
-def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float) -> ParticleSimulator:
+# dynamics.acceleration_unit=data: at least this share of g dt^2 (a scene at rest).
+ACC_UNIT_FLOOR = 1e-3
+
+
+def acceleration_unit(cfg: DictConfig, dm: PointCloudDataModule) -> float:
+    """Metres/step^2 per normalised acceleration unit (``acc_scale``).
+
+    ``dynamics.acceleration_unit``: ``gravity`` (default) g dt^2, a physical unit known
+    without the data; ``data`` the RMS per-step acceleration of the training episodes
+    (``acceleration_rms``: the particles' own with correspondence, else the moving
+    shapes'), so the network's outputs are of order 1 as learned simulators normalise
+    them (docs/dynamics.md, "Accelerations in the data's unit")."""
+    gravity = acceleration_scale(cfg.scenario.frame_dt * frame_stride(cfg))
+    if str(cfg.dynamics.get("acceleration_unit", "gravity")) == "gravity":
+        return gravity
+    return acceleration_rms(dm.episodes("train"), floor=ACC_UNIT_FLOOR * gravity)
+
+
+def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float,
+                    acc_scale: float | None = None) -> ParticleSimulator:
+    """The ParticleSimulator of ``cfg``; ``acc_scale`` (m/step^2) defaults to g dt^2."""
     d, g = cfg.dynamics, cfg.dynamics.graph
     radius = radius_m(cfg)
+    gravity_unit = acceleration_scale(cfg.scenario.frame_dt * frame_stride(cfg))
+    acc_scale = gravity_unit if acc_scale is None else float(acc_scale)
     return ParticleSimulator(
         classes=index.classes, materials=index.materials, n_history=d.n_history, radius=radius,
         max_neighbours=g.max_neighbours, network=OmegaConf.to_container(d.network, resolve=True),
-        vel_scale=vel_scale, acc_scale=acceleration_scale(cfg.scenario.frame_dt * frame_stride(cfg)),
+        vel_scale=vel_scale, acc_scale=acc_scale,
         bounds=index.meta.get("bounds_m", list(cfg.scenario.bounds_m)),
         rigid_link_radius=g.rigid_link_radius * radius, shape_spacing=g.shape_spacing * radius,
-        feature_clip=g.feature_clip, gravity=[0.0, 0.0, -1.0] if d.gravity_prior else None,
+        feature_clip=g.feature_clip, gravity=[0.0, 0.0, -gravity_unit / acc_scale] if d.gravity_prior else None,
         frame_stride=frame_stride(cfg), shape_velocities=bool(d.shape_velocities),
         shape_pose=str(d.shape_pose), boundary_features=bool(d.get("boundary_features", False)),
         bounds_gradient=str(d.get("bounds_gradient", "none")),
@@ -232,7 +254,7 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
     dm.setup("fit")
     vel_scale = normalisation_scale(index, dm, radius_m(cfg))
     d_min = spacing_threshold(cfg, dm)
-    module = build_module(cfg, build_simulator(cfg, index, vel_scale), d_min)
+    module = build_module(cfg, build_simulator(cfg, index, vel_scale, acceleration_unit(cfg, dm)), d_min)
     extra = [rollout_probe(index, dm, out_dir), *weight_averaging(cfg.dynamics.get("ema_decay"))]
     if cfg.dynamics.max_time_s:
         from lightning.pytorch.callbacks import Timer

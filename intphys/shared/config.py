@@ -264,6 +264,8 @@ THIN_TARGETS = (None, "random", "fps")
 SHAPE_POSES = ("current", "next")
 # How the training gradient passes the position clamp into the scene bounds (physics.py).
 BOUNDS_GRADIENTS = ("none", "straight_through")
+# dynamics.acceleration_unit: what one normalised acceleration unit is (stage.acceleration_unit).
+ACCELERATION_UNITS = ("gravity", "data")
 
 
 def validate_dynamics(d: DictConfig) -> None:
@@ -277,6 +279,8 @@ def validate_dynamics(d: DictConfig) -> None:
     _bool(d, "boundary_features")
     _one_of(d, "shape_pose", SHAPE_POSES)
     _one_of(d, "bounds_gradient", BOUNDS_GRADIENTS)
+    if "acceleration_unit" in d:
+        _one_of(d, "acceleration_unit", ACCELERATION_UNITS)
     for key in ("hidden", "steps", "encoder_layers"):
         _positive_int(d.network, key)
     for key in ("encoder_final_relu", "layer_norm", "global_context", "zero_init_output"):

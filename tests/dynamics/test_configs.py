@@ -100,6 +100,11 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     assert (stage.dynamics_key(make_cfg(["dynamics.network.zero_init_output=true"]), "p")
             != stage.dynamics_key(base, "p"))
     with open_dict(without):
+        del without.dynamics["acceleration_unit"]
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
+    assert (stage.dynamics_key(make_cfg(["dynamics.acceleration_unit=data"]), "p")
+            != stage.dynamics_key(base, "p"))
+    with open_dict(without):
         del without.dynamics.data["observed_windows"]
     assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
     mixed = make_cfg(["scenario=granular_push", "baseline=gt_particles", "dynamics.data.observed_windows=true"])

@@ -81,6 +81,43 @@ def test_velocity_scale_ignores_static_shapes(toy_dataset):
     assert scale == pytest.approx(float(np.sqrt((steps ** 2).mean())), rel=1e-4)
 
 
+def test_acceleration_rms_of_particles_and_of_moving_shapes():
+    from intphys.dynamics.data import EpisodeClouds, acceleration_rms
+
+    T = 6
+    t = np.arange(T, dtype=np.float64)[:, None, None]
+    # Two particles: one falls with 2 mm/step^2 along z, one stays: RMS sqrt((4e-6 + 0) / 2).
+    falling = np.concatenate([np.zeros((T, 1, 3)), np.zeros((T, 1, 3))], axis=1)
+    falling[:, 0, 2] = -0.5 * 0.002 * t[:, 0, 0] ** 2
+    shapes = np.zeros((T, 2, 3))
+    shapes[:, 0, 0] = 0.5 * 0.01 * t[:, 0, 0] ** 2          # a moving shape point at 1 cm/step^2; one static
+    frames = [(falling[k].astype(np.float32), np.zeros(2, np.int64)) for k in range(T)]
+    with_corr = EpisodeClouds("a", frames, shapes.astype(np.float32), np.zeros((T, 1)), True)
+    assert acceleration_rms([with_corr], floor=0.0) == pytest.approx(np.sqrt(0.002 ** 2 / 2), rel=1e-3)
+    without = EpisodeClouds("b", frames, shapes.astype(np.float32), np.zeros((T, 1)), False)
+    assert acceleration_rms([without], floor=0.0) == pytest.approx(0.01, rel=1e-3)   # the static point left out
+    still = EpisodeClouds("c", frames[:2], shapes[:2].astype(np.float32), np.zeros((2, 1)), True)
+    assert acceleration_rms([still], floor=0.123) == 0.123                              # too short: the floor
+
+
+def test_the_acceleration_unit_is_gravity_or_the_data(toy_dataset):
+    cfg, _ = toy_dataset(["scenario=granular_push", "baseline=gt_particles"], T=12)
+    index, dm = datamodule(cfg, None)
+    gravity = stage.acceleration_scale(cfg.scenario.frame_dt * stage.frame_stride(cfg))
+    assert stage.acceleration_unit(cfg, dm) == pytest.approx(gravity)
+    with open_dict(cfg):
+        cfg.dynamics.acceleration_unit = "data"
+        cfg.dynamics.gravity_prior = True
+    from intphys.dynamics.data import acceleration_rms
+
+    unit = stage.acceleration_unit(cfg, dm)
+    assert unit == pytest.approx(acceleration_rms(dm.episodes("train"), floor=0.0)) and unit != pytest.approx(gravity)
+    sim = stage.build_simulator(cfg, index, vel_scale=1.0, acc_scale=unit)
+    assert sim.config["acc_scale"] == pytest.approx(unit)
+    # The gravity prior is still free fall, in the new unit.
+    assert float(sim.gravity[2]) * unit == pytest.approx(-gravity)
+
+
 def test_empty_frames_are_skipped_with_a_warning_naming_them(toy_dataset, caplog):
     cfg, points = toy_dataset(["scenario=fluid_pour"], T=10)
     path = points / "train_0001.h5"
