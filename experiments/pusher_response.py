@@ -16,7 +16,8 @@ and not from rest has learned persistence, not the shapes' push (docs/dynamics.m
 not), the mean distance of each particle's one-step prediction from the simulator's
 true history (teacher-forced) to its true position at k + 1, next to two references
 that know no physics: constant velocity (each particle repeats its last displacement)
-and rest (it stays). A simulator of the matter beats both at every k; a model that is
+and rest (it stays; its error is the simulator's mean displacement), and the model's own
+mean displacement. A simulator of the matter beats both at every k; a model that is
 worse than constant velocity where the matter stops keeps it moving after the push.
 """
 
@@ -73,11 +74,12 @@ def step_response(model, points: np.ndarray, class_id: np.ndarray, shapes: list[
 
 
 def one_step_errors(model, points: np.ndarray, class_id: np.ndarray, shapes: list[np.ndarray]) -> np.ndarray:
-    """(T' - 1, 3) per model step k: mean particle distance to the truth at k + 1 of
-    (model from the true history, constant velocity, rest). points (T', N, 3) at the
-    model's frames, class_id (N,), shapes per shape (T', M_i, 3)."""
+    """(T' - 1, 4) per model step k: mean particle distance to the truth at k + 1 of
+    (model from the true history, constant velocity, rest), and the model's mean
+    displacement in that step (rest's error is the simulator's). points (T', N, 3) at
+    the model's frames, class_id (N,), shapes per shape (T', M_i, 3)."""
     n_s = model.n_history
-    out = np.zeros((len(points) - 1, 3))
+    out = np.zeros((len(points) - 1, 4))
     for k in range(len(points) - 1):
         n_past = min(k, n_s)
         window = [torch.from_numpy(s[k - n_past:k + 2]) for s in shapes]
@@ -85,13 +87,14 @@ def one_step_errors(model, points: np.ndarray, class_id: np.ndarray, shapes: lis
                        init_history=observed_history(points, k, n_s))[0].numpy()
         last = points[k] - points[k - 1] if k > 0 else np.zeros_like(points[k])
         true = points[k + 1]
-        out[k] = [np.linalg.norm(c - true, axis=1).mean() for c in (pred, points[k] + last, points[k])]
+        out[k, :3] = [np.linalg.norm(c - true, axis=1).mean() for c in (pred, points[k] + last, points[k])]
+        out[k, 3] = np.linalg.norm(pred - points[k], axis=1).mean()
     return out
 
 
 def one_step_table(checkpoint: str | Path, split: str = "test", episodes: int = 6, max_particles: int = 300,
                    seed: int = 0) -> np.ndarray:
-    """(K, 3) ``one_step_errors`` averaged over ``episodes`` episodes of ``split`` per step
+    """(K, 4) ``one_step_errors`` averaged over ``episodes`` episodes of ``split`` per step
     index k (metres), episodes of different lengths pooled where they have step k."""
     model = load_dynamics(checkpoint)
     index = DatasetIndex.load(Path(checkpoint).resolve().parents[2])
@@ -145,12 +148,12 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if args.one_step:
         errors = one_step_table(args.checkpoint, args.split, args.episodes, args.max_particles)
-        print("| model step | model, from the true history (mm) | constant velocity (mm) | rest (mm) |")
-        print("|---|---|---|---|")
-        for k, (model_err, const, rest) in enumerate(errors):
-            print(f"| {k} -> {k + 1} | {1000 * model_err:.1f} | {1000 * const:.1f} | {1000 * rest:.1f} |")
-        model_err, const, rest = errors.mean(0)
-        print(f"| mean | {1000 * model_err:.1f} | {1000 * const:.1f} | {1000 * rest:.1f} |")
+        print("| model step | model, from the true history (mm) | constant velocity (mm) | rest (mm) | "
+              "model's displacement (mm; the simulator's is rest's error) |")
+        print("|---|---|---|---|---|")
+        for k, row in enumerate(errors):
+            print(f"| {k} -> {k + 1} | " + " | ".join(f"{1000 * v:.1f}" for v in row) + " |")
+        print("| mean | " + " | ".join(f"{1000 * v:.1f}" for v in errors.mean(0)) + " |")
         return
     table = response(args.checkpoint, args.split, args.episodes, args.max_particles, args.min_motion)
     if not table:

@@ -71,9 +71,11 @@ def test_persistence_is_constant_velocity_one_step_from_the_true_history():
     points = np.stack([base + [speed * t, 0, 0] for t in range(T)]).astype(np.float32)
     plate = np.stack([np.array([[-0.01, 0.0, 0.0]]) + [speed * t, 0, 0] for t in range(T)]).astype(np.float32)
     errors = one_step_errors(model, points, np.ones(2, np.int64), [plate])
-    assert errors.shape == (T - 1, 3)
+    assert errors.shape == (T - 1, 4)
     # Step 0 has no past: model and constant velocity stay, one step of motion off.
-    np.testing.assert_allclose(errors[0], speed, atol=1e-6)
+    np.testing.assert_allclose(errors[0, :3], speed, atol=1e-6)
+    assert errors[0, 3] == pytest.approx(0.0, abs=1e-6)               # the model did not move
+    np.testing.assert_allclose(errors[1:, 3], speed, atol=1e-6)       # then it moves as the cloud does
     np.testing.assert_allclose(errors[1:, :2], 0.0, atol=1e-6)      # model = constant velocity = truth
     np.testing.assert_allclose(errors[1:, 2], speed, atol=1e-6)     # rest is one step behind
 
@@ -86,7 +88,7 @@ def test_the_one_step_table_from_a_checkpoint(pour, capsys):
     torch.save({SIMULATOR_KEY: model.config,
                 "state_dict": {f"simulator.{k}": v for k, v in model.state_dict().items()}}, ckpt)
     table = one_step_table(ckpt, split="train", episodes=2)
-    assert table.ndim == 2 and table.shape[1] == 3 and np.isfinite(table).all()
+    assert table.ndim == 2 and table.shape[1] == 4 and np.isfinite(table).all()
     np.testing.assert_allclose(table[1:, 0], table[1:, 1], atol=1e-5)   # persistence is constant velocity
     main([str(ckpt), "--split", "train", "--episodes", "1", "--one-step"])
     out = capsys.readouterr().out
