@@ -28,6 +28,17 @@ def persistence_model(classes, materials) -> ParticleSimulator:
     return sim.eval()
 
 
+def persistence_checkpoint(cfg, key: str):
+    """``persistence_model`` saved as ``<dataset>/dynamics/<key>/best.ckpt`` of ``cfg``'s dataset."""
+    index = DatasetIndex.from_config(cfg)
+    model = persistence_model(index.classes, index.materials)
+    ckpt = index.root / "dynamics" / key / "best.ckpt"
+    ckpt.parent.mkdir(parents=True)
+    torch.save({SIMULATOR_KEY: model.config,
+                "state_dict": {f"simulator.{k}": v for k, v in model.state_dict().items()}}, ckpt)
+    return ckpt
+
+
 def test_a_cloud_at_constant_speed_moves_with_observed_history_and_not_from_rest():
     model = persistence_model(["background", "granular", "pusher"], ["granular"])
     T, speed = 6, 0.01                                              # 1 cm per model step along x
@@ -47,12 +58,7 @@ def test_a_cloud_at_constant_speed_moves_with_observed_history_and_not_from_rest
 
 
 def test_the_table_from_a_checkpoint_and_its_dataset(pour, tmp_path, capsys):
-    index = DatasetIndex.from_config(pour)
-    model = persistence_model(index.classes, index.materials)
-    ckpt = index.root / "dynamics" / "persistence" / "best.ckpt"
-    ckpt.parent.mkdir(parents=True)
-    torch.save({SIMULATOR_KEY: model.config,
-                "state_dict": {f"simulator.{k}": v for k, v in model.state_dict().items()}}, ckpt)
+    ckpt = persistence_checkpoint(pour, "persistence")
     table = response(ckpt, split="train", episodes=2, min_motion=0.0)
     assert table, "the analytic pour moves: some step must be measured"
     for observed, zero, simulator in table.values():
@@ -81,12 +87,7 @@ def test_persistence_is_constant_velocity_one_step_from_the_true_history():
 
 
 def test_the_one_step_table_from_a_checkpoint(pour, capsys):
-    index = DatasetIndex.from_config(pour)
-    model = persistence_model(index.classes, index.materials)
-    ckpt = index.root / "dynamics" / "persistence1" / "best.ckpt"
-    ckpt.parent.mkdir(parents=True)
-    torch.save({SIMULATOR_KEY: model.config,
-                "state_dict": {f"simulator.{k}": v for k, v in model.state_dict().items()}}, ckpt)
+    ckpt = persistence_checkpoint(pour, "persistence1")
     table = one_step_table(ckpt, split="train", episodes=2)
     assert table.ndim == 2 and table.shape[1] == 4 and np.isfinite(table).all()
     np.testing.assert_allclose(table[1:, 0], table[1:, 1], atol=1e-5)   # persistence is constant velocity
