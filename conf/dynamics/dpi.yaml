@@ -69,6 +69,7 @@ data:
   start_stride: 1             # spacing of rollout start frames
   burn_in: false              # start every window at frame 0, warm up to t0 without loss
   observed_windows: false     # with burn_in (particles): also every window from the simulator's state at t0
+  rotate_z: false             # turn each training window by a random angle about the vertical (data.py)
   batch_size: 4
   max_particles: null         # cap for source=particles
   num_workers: 0

@@ -32,6 +32,13 @@ windows teach the start from rest and the correction of the model's own drift, t
 one-step physics of true states, e.g. a pile that stops when the pusher does (docs/dynamics.md,
 "The oracle one step from the truth"). Validation keeps the burn-in windows only.
 
+``rotate_z`` (training windows only) turns every sample by its own random angle about the
+vertical axis through ``pivot`` (x, y): free points, history, targets and shape points
+alike. Gravity is vertical and the model sees only relative positions, so a turned window
+is as true a sample of the physics as the stored one; the network has no rotation
+symmetry of its own and, from 10 episodes, learns the plate's push only in the directions
+the episodes happen to hold (docs/dynamics.md, "Turned windows").
+
 Batches are *packed*: point tensors of the B samples are concatenated with a ``batch``
 vector (sample index per point), no padding. ``source="particles"`` serves the
 simulator's particles instead (a fixed subset per episode, with correspondence) for the
@@ -165,16 +172,21 @@ class RolloutWindows(Dataset):
     """Samples (episode, t0) for t0 = 0, stride, ... while t0 + H < T; with ``burn_in``
     every sample starts at frame 0, and with ``observed_windows`` as well every t0 > 0
     a second time from t0 itself (module docstring). ``items[i]`` is sample i's
-    (episode, t0), ``starts[i]`` its start frame s and ``warmups[i]`` = t0 - s."""
+    (episode, t0), ``starts[i]`` its start frame s and ``warmups[i]`` = t0 - s. With
+    ``rotate_z`` each sample is turned about the vertical through ``pivot`` (x, y) by an
+    angle drawn from torch's generator (module docstring)."""
 
     def __init__(self, episodes: Sequence[EpisodeClouds], n_history: int, horizon: int, start_stride: int = 1,
-                 burn_in: bool = False, observed_windows: bool = False):
+                 burn_in: bool = False, observed_windows: bool = False, rotate_z: bool = False,
+                 pivot: Sequence[float] = (0.0, 0.0)):
         if observed_windows and not burn_in:
             raise ValueError("observed_windows=True adds observed-history windows to burn-in windows: "
                              "it needs burn_in=True")
         self.episodes = list(episodes)
         self.n_history, self.horizon = int(n_history), int(horizon)
         self.burn_in, self.observed_windows = bool(burn_in), bool(observed_windows)
+        self.rotate_z = bool(rotate_z)
+        self.pivot = np.array([float(pivot[0]), float(pivot[1]), 0.0], dtype=np.float32)
         self.items: list[tuple[int, int]] = []
         self.starts: list[int] = []
         for e, ep in enumerate(self.episodes):
@@ -205,19 +217,40 @@ class RolloutWindows(Dataset):
         frames = np.clip(np.arange(start + 1 - n_s, t0 + H + 1), 0, None)
         hist = None
         if ep.correspondence:
-            hist = torch.from_numpy(observed_history([f[0] for f in ep.frames], start, n_s))   # (K, n_s, 3)
+            hist = observed_history([f[0] for f in ep.frames], start, n_s)   # (K, n_s, 3)
+        targets = [ep.frames[t0 + k][0] for k in range(1, H + 1)]
+        shape_seq = ep.shapes[frames]
+        if self.rotate_z:
+            turn = self._turn()
+            pos, targets, shape_seq = (turn(pos), [turn(t) for t in targets], turn(shape_seq))
+            if hist is not None:
+                hist = turn(hist, about_pivot=False)
         return {
             "pos": torch.from_numpy(pos),
             "kind": torch.from_numpy(kind),
-            "hist": hist,
+            "hist": None if hist is None else torch.from_numpy(hist),
             "warmup": t0 - start,
-            "targets": [(torch.from_numpy(ep.frames[t0 + k][0]), torch.from_numpy(ep.frames[t0 + k][1]))
-                        for k in range(1, H + 1)],
-            "shape_seq": torch.from_numpy(ep.shapes[frames]),
+            "targets": [(torch.from_numpy(t), torch.from_numpy(ep.frames[t0 + k][1]))
+                        for k, t in enumerate(targets, start=1)],
+            "shape_seq": torch.from_numpy(shape_seq),
             "actions": torch.from_numpy(ep.actions[t0:t0 + H]),
             "correspondence": ep.correspondence,
             "origin": f"episode {ep.name} frames {t0}-{t0 + H}",
         }
+
+
+    def _turn(self):
+        """A random rotation about the vertical through the pivot: ``turn(x)`` maps an
+        array (..., 3) of positions (or, with ``about_pivot=False``, of displacements)."""
+        angle = float(torch.rand(()) * 2 * np.pi)
+        c, s = np.cos(angle), np.sin(angle)
+        rot_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)   # R^T
+
+        def turn(x: np.ndarray, about_pivot: bool = True) -> np.ndarray:
+            if not about_pivot:
+                return np.ascontiguousarray(x @ rot_t, dtype=np.float32)
+            return np.ascontiguousarray((x - self.pivot) @ rot_t + self.pivot, dtype=np.float32)
+        return turn
 
 
 def _pack(tensors: Sequence[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -359,7 +392,9 @@ class PointCloudDataModule(L.LightningDataModule):
         rollouts the evaluation makes. observed_windows: with burn_in and
         source="particles", training also gets every window from the simulator's
         state at its t0 (module docstring). frame_stride: s, the frames one model step spans
-        (episodes keep frames 0, s, 2s, ...; horizons count model steps).
+        (episodes keep frames 0, s, 2s, ...; horizons count model steps). rotate_z: turn
+        every training window by a random angle about the vertical through the centre of
+        the scene's bounds (module docstring); validation and test windows stay as stored.
     When the dataset has no validation episodes the training episodes validate (logged).
     """
 
@@ -367,7 +402,8 @@ class PointCloudDataModule(L.LightningDataModule):
                  materials: Sequence[str], n_history: int, horizon: int, batch_size: int,
                  shape_spacing: float, source: str = "inferred", val_horizon: int | None = None,
                  start_stride: int = 1, max_particles: int | None = None, num_workers: int = 0, seed: int = 0,
-                 burn_in: bool = False, frame_stride: int = 1, observed_windows: bool = False):
+                 burn_in: bool = False, frame_stride: int = 1, observed_windows: bool = False,
+                 rotate_z: bool = False):
         super().__init__()
         if source not in SOURCES:
             raise ValueError(f"source={source!r}; allowed: {' | '.join(SOURCES)}")
@@ -384,6 +420,7 @@ class PointCloudDataModule(L.LightningDataModule):
         self.max_particles, self.num_workers, self.seed = max_particles, int(num_workers), int(seed)
         self.burn_in, self.frame_stride = bool(burn_in), int(frame_stride)
         self.observed_windows = bool(observed_windows)
+        self.rotate_z = bool(rotate_z)
         self._cache: dict[str, list[EpisodeClouds]] = {}
 
     def episodes(self, split: str) -> list[EpisodeClouds]:
@@ -412,9 +449,19 @@ class PointCloudDataModule(L.LightningDataModule):
         if not self.episodes("train"):
             raise CorruptEpisodeError(f"dataset {self.index.root} has no training episodes")
 
-    def _windows(self, episodes, horizon: int, observed_windows: bool = False) -> RolloutWindows:
+    def _pivot(self) -> tuple[float, float]:
+        """(x, y) of the bounds' centre: the vertical the training windows turn about."""
+        bounds = self.index.meta.get("bounds_m") if self.index is not None else None
+        if not bounds:
+            return (0.0, 0.0)
+        lo, hi = np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float)
+        return (float(lo[0] + hi[0]) / 2, float(lo[1] + hi[1]) / 2)
+
+    def _windows(self, episodes, horizon: int, observed_windows: bool = False,
+                 rotate_z: bool = False) -> RolloutWindows:
         """The episodes' rollout windows; a clear error when there are none."""
-        ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride, self.burn_in, observed_windows)
+        ds = RolloutWindows(episodes, self.n_history, horizon, self.start_stride, self.burn_in, observed_windows,
+                            rotate_z=rotate_z, pivot=self._pivot() if rotate_z else (0.0, 0.0))
         if len(ds) == 0:
             frames = [e.n_frames for e in episodes]
             what = f"no {horizon}-step rollout windows with points at their start (frames: {frames}; " \
@@ -438,7 +485,8 @@ class PointCloudDataModule(L.LightningDataModule):
                           num_workers=self.num_workers, generator=g if shuffle else None)
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader(self._windows(self.episodes("train"), self.horizon, self.observed_windows), shuffle=True)
+        return self._loader(self._windows(self.episodes("train"), self.horizon, self.observed_windows,
+                                          self.rotate_z), shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
         ds = RolloutWindows(self.val_episodes(), self.n_history, self.val_horizon, self.start_stride, self.burn_in)

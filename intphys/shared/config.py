@@ -303,6 +303,8 @@ def validate_dynamics(d: DictConfig) -> None:
     if "observed_windows" in d.data:
         _bool(d.data, "observed_windows")
         check_observed_windows(d)
+    if "rotate_z" in d.data:
+        _bool(d.data, "rotate_z")
     _non_negative_float(d.module, "input_noise_m")
     _positive_int(d.module, "figure_steps")
     _positive_int(d.data, "horizon")

@@ -111,6 +111,11 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     assert stage.dynamics_key(mixed, "p") != stage.dynamics_key(
         make_cfg(["scenario=granular_push", "baseline=gt_particles"]), "p")
     with open_dict(without):
+        del without.dynamics.data["rotate_z"]
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
+    assert (stage.dynamics_key(make_cfg(["dynamics.data.rotate_z=true"]), "p")
+            != stage.dynamics_key(base, "p"))
+    with open_dict(without):
         del without.dynamics.loss["thin_targets"]
     assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
     thinned = make_cfg(["dynamics.loss.thin_targets=random"])

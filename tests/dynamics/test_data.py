@@ -293,3 +293,45 @@ def test_the_simulator_takes_the_bounds_gradient_from_the_config(toy_dataset):
     with open_dict(cfg):
         del cfg.dynamics["bounds_gradient"]             # a config from before the key
     assert stage.build_simulator(cfg, index, vel_scale=1.0).bounds_gradient == "none"
+
+
+def _rotation_about_z(a: np.ndarray, b: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+    """The 2x2 least-squares rotation taking the xy of a about pivot onto b's."""
+    u, _, vt = np.linalg.svd((a[:, :2] - pivot).T @ (b[:, :2] - pivot))
+    return (u @ vt).T
+
+
+def test_turned_windows_turn_every_part_of_a_sample_by_one_angle(toy_dataset):
+    over = ["scenario=granular_push", "baseline=gt_particles", "dynamics.data.burn_in=false"]
+    cfg, _ = toy_dataset(over, T=12)
+    _, plain = datamodule(cfg, None)
+    with open_dict(cfg):
+        cfg.dynamics.data.rotate_z = True
+    index, dm = datamodule(cfg, None)
+    stored, turned = plain.train_dataloader().dataset, dm.train_dataloader().dataset
+    lo, hi = np.asarray(index.meta["bounds_m"])
+    pivot = ((lo + hi) / 2)[:2]
+    np.testing.assert_allclose(turned.pivot[:2], pivot)
+    torch.manual_seed(0)
+    angles = []
+    for i in (3, 5):
+        a, b = stored[i], turned[i]
+        rot = _rotation_about_z(a["pos"].numpy(), b["pos"].numpy(), pivot)
+        assert abs(np.linalg.det(rot) - 1) < 1e-5                    # a rotation, not a reflection
+        angles.append(np.arctan2(rot[1, 0], rot[0, 0]))
+
+        def turn(x, about=pivot):
+            return np.concatenate([(x[..., :2] - about) @ rot.T + about, x[..., 2:]], axis=-1)
+        np.testing.assert_allclose(b["pos"].numpy(), turn(a["pos"].numpy()), atol=1e-5)
+        for (ta, _), (tb, kb) in zip(a["targets"], b["targets"]):
+            np.testing.assert_allclose(tb.numpy(), turn(ta.numpy()), atol=1e-5)
+        np.testing.assert_allclose(b["shape_seq"].numpy(), turn(a["shape_seq"].numpy()), atol=1e-5)
+        # Velocities turn without the pivot's shift; heights and materials stay.
+        np.testing.assert_allclose(b["hist"].numpy(), turn(a["hist"].numpy(), about=0.0), atol=1e-6)
+        np.testing.assert_array_equal(b["kind"].numpy(), a["kind"].numpy())
+    assert abs(angles[0] - angles[1]) > 1e-3                          # each sample its own angle
+    # Validation windows are the stored ones.
+    val_a, val_b = plain.val_dataloader().dataset, dm.val_dataloader().dataset
+    np.testing.assert_array_equal(val_a[0]["pos"].numpy(), val_b[0]["pos"].numpy())
+    assert not val_b.rotate_z
+
