@@ -320,10 +320,10 @@ def test_turned_windows_turn_every_part_of_a_sample_by_one_angle(toy_dataset):
         assert abs(np.linalg.det(rot) - 1) < 1e-5                    # a rotation, not a reflection
         angles.append(np.arctan2(rot[1, 0], rot[0, 0]))
 
-        def turn(x, about=pivot):
+        def turn(x, about=pivot, rot=rot):
             return np.concatenate([(x[..., :2] - about) @ rot.T + about, x[..., 2:]], axis=-1)
         np.testing.assert_allclose(b["pos"].numpy(), turn(a["pos"].numpy()), atol=1e-5)
-        for (ta, _), (tb, kb) in zip(a["targets"], b["targets"]):
+        for (ta, _), (tb, _) in zip(a["targets"], b["targets"]):
             np.testing.assert_allclose(tb.numpy(), turn(ta.numpy()), atol=1e-5)
         np.testing.assert_allclose(b["shape_seq"].numpy(), turn(a["shape_seq"].numpy()), atol=1e-5)
         # Velocities turn without the pivot's shift; heights and materials stay.
