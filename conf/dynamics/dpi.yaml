@@ -9,6 +9,9 @@ defaults:
 name: dpi
 n_history: 3                  # n_s: velocities per node (shape points carry theirs)
 shape_velocities: true        # momentum passing: shape points carry their velocities (false: the no_momentum ablation)
+# second_order: x' = x + v + acc_scale a (inertia built in); first_order: x' = x + vel_scale a,
+# the output is the step's displacement (matter that stops when pushing stops; physics.py).
+integrator: second_order
 shape_pose: current           # where shape points sit in the graph of step t -> t+1: current (frame t, DPI-Net) | next (frame t+1, the known action; physics.py)
 boundary_features: false      # each node's distance to the six walls of the bounds, clipped at delta (GNS; physics.py)
 # How the loss reaches a point the clamp into the bounds stopped: none (no gradient along the

@@ -43,7 +43,14 @@ known without looking at the data), or the training data's RMS acceleration
 gravity to a. For
 rigid materials the displacements of each body are projected on a rigid motion
 (``rigid.py``); positions are clamped into the scene bounds (the velocity along a
-clamped axis becomes 0) and the clamped count is reported. Normalised inputs and
+clamped axis becomes 0) and the clamped count is reported.
+
+``integrator="first_order"`` drops the built-in inertia: x_{t+1} = x_t + vel_scale * a,
+the output is the step's displacement (the history still enters as a feature). For
+matter whose motion friction stops within a step once the pusher stops (GranularPush's
+grains move 0.4 mm in the step the plate lifts), the second-order form has to learn to
+cancel each grain's own velocity exactly, and an under-braked grain drifts
+(docs/dynamics.md, "A first-order integrator"). Normalised inputs and
 outputs are clipped to ``+-feature_clip`` so that extreme inputs (huge shape
 velocities) give a finite, bounded result.
 """
@@ -60,7 +67,7 @@ from torch import nn
 
 from intphys.dynamics.graph import build_graph, connected_components
 from intphys.dynamics.rigid import rigid_projection
-from intphys.shared.config import BOUNDS_GRADIENTS, SHAPE_POSES
+from intphys.shared.config import BOUNDS_GRADIENTS, INTEGRATORS, SHAPE_POSES
 from intphys.shared.materials import class_materials
 
 
@@ -138,6 +145,8 @@ class ParticleSimulator(nn.Module):
             the forward pass still clamps, the backward pass treats the clamp as the
             identity, so the loss against targets inside the bounds reaches the
             displacement that overshot. Only training sees a difference.
+        integrator: ``second_order`` (x + v + acc_scale a) or ``first_order`` (x + vel_scale
+            a; module docstring). ``gravity`` must be None with ``first_order``.
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
     can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
     also buffers.
@@ -149,8 +158,13 @@ class ParticleSimulator(nn.Module):
                  rigid_link_radius: float | None = None, shape_spacing: float | None = None,
                  feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1,
                  shape_velocities: bool = True, shape_pose: str = "current", boundary_features: bool = False,
-                 shape_radius: float | None = None, bounds_gradient: str = "none"):
+                 shape_radius: float | None = None, bounds_gradient: str = "none",
+                 integrator: str = "second_order"):
         super().__init__()
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator={integrator!r}; allowed: {', '.join(INTEGRATORS)}")
+        if integrator == "first_order" and gravity is not None:
+            raise ValueError("integrator='first_order' predicts displacements: a gravity prior has no place there")
         if n_history < 1:
             raise ValueError(f"n_history={n_history}; allowed: an integer >= 1")
         if bounds_gradient not in BOUNDS_GRADIENTS:
@@ -171,7 +185,9 @@ class ParticleSimulator(nn.Module):
             "boundary_features": bool(boundary_features),
             "shape_radius": None if shape_radius is None else float(shape_radius),
             "bounds_gradient": bounds_gradient,
+            "integrator": integrator,
         }
+        self.integrator = integrator
         self.bounds_gradient = bounds_gradient
         # -1: the shape's pose of frame t+1 in the (n_s + 1)-frame window; -2: of frame t.
         self._pose_index = -1 if shape_pose == "next" else -2
@@ -283,9 +299,12 @@ class ParticleSimulator(nn.Module):
         x_e = self.edge_features(pos_all, types, graph.recv, send)
         node_batch = torch.cat([state.batch, shape_batch[used]])
         out = self.network(x_v, x_e, graph.recv, send, n_out=N, batch=node_batch, n_graphs=n_samples)
-        acc = (out.clamp(-self.feature_clip, self.feature_clip) + self.gravity) * self.acc_scale
-        vel = state.hist[:, -1].clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
-        disp = vel + acc
+        if self.integrator == "first_order":
+            disp = out.clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
+        else:
+            acc = (out.clamp(-self.feature_clip, self.feature_clip) + self.gravity) * self.acc_scale
+            vel = state.hist[:, -1].clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
+            disp = vel + acc
         if self.rigid_type is not None:
             rigid = state.body >= 0
             if rigid.any():

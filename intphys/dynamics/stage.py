@@ -128,6 +128,7 @@ def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float,
         frame_stride=frame_stride(cfg), shape_velocities=bool(d.shape_velocities),
         shape_pose=str(d.shape_pose), boundary_features=bool(d.get("boundary_features", False)),
         bounds_gradient=str(d.get("bounds_gradient", "none")),
+        integrator=str(d.get("integrator", "second_order")),
         shape_radius=None if g.get("shape_radius_scale", 1.0) == 1.0 else float(g.shape_radius_scale) * radius)
 
 

@@ -266,6 +266,8 @@ SHAPE_POSES = ("current", "next")
 BOUNDS_GRADIENTS = ("none", "straight_through")
 # dynamics.acceleration_unit: what one normalised acceleration unit is (stage.acceleration_unit).
 ACCELERATION_UNITS = ("gravity", "data")
+# dynamics.integrator: how the network's output moves a point (physics.py).
+INTEGRATORS = ("second_order", "first_order")
 
 
 def validate_dynamics(d: DictConfig) -> None:
@@ -281,6 +283,10 @@ def validate_dynamics(d: DictConfig) -> None:
     _one_of(d, "bounds_gradient", BOUNDS_GRADIENTS)
     if "acceleration_unit" in d:
         _one_of(d, "acceleration_unit", ACCELERATION_UNITS)
+    if "integrator" in d:
+        _one_of(d, "integrator", INTEGRATORS)
+        _require(not (d.integrator == "first_order" and d.gravity_prior), _path(d, "gravity_prior"),
+                 d.gravity_prior, "false with dynamics.integrator=first_order (a displacement has no gravity term)")
     for key in ("hidden", "steps", "encoder_layers"):
         _positive_int(d.network, key)
     for key in ("encoder_final_relu", "layer_norm", "global_context", "zero_init_output"):

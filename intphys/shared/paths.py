@@ -120,7 +120,7 @@ KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None,
                              "boundary_features": False, "ema_decay": None, "bounds_gradient": "none",
                              "loss.thin_targets": None, "graph.shape_radius_scale": 1.0,
                              "data.observed_windows": False, "acceleration_unit": "gravity",
-                             "data.rotate_z": False}
+                             "data.rotate_z": False, "integrator": "second_order"}
 # Keys that set how fast a model trains, not which model: in no key.
 KEYS_NOT_HASHED = ("num_threads",)
 

@@ -12,14 +12,16 @@ BOUNDS = [[-1.0, -1.0, 0.0], [1.0, 1.0, 1.0]]
 
 
 def small_simulator(materials=("fluid",), classes=None, n_history=3, radius=0.1, bounds=BOUNDS,
-                    seed=0, shape_pose="current", bounds_gradient="none", **network) -> ParticleSimulator:
+                    seed=0, shape_pose="current", bounds_gradient="none", integrator="second_order",
+                    gravity=None, **network) -> ParticleSimulator:
     """A ParticleSimulator with a narrow network (fast), random weights."""
     torch.manual_seed(seed)
     classes = classes or ["background", *({"fluid": "fluid", "rigid": "cube", "granular": "granular"}[m]
                                           for m in materials), "container"]
     return ParticleSimulator(classes=classes, materials=list(materials), n_history=n_history, radius=radius,
                              max_neighbours=16, network={**NETWORK, **network}, vel_scale=0.01, acc_scale=0.01, bounds=bounds,
-                             shape_pose=shape_pose, bounds_gradient=bounds_gradient)
+                             shape_pose=shape_pose, bounds_gradient=bounds_gradient, integrator=integrator,
+                             gravity=gravity)
 
 
 @pytest.fixture

@@ -116,6 +116,11 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     assert (stage.dynamics_key(make_cfg(["dynamics.data.rotate_z=true"]), "p")
             != stage.dynamics_key(base, "p"))
     with open_dict(without):
+        del without.dynamics["integrator"]
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
+    assert (stage.dynamics_key(make_cfg(["dynamics.integrator=first_order"]), "p")
+            != stage.dynamics_key(base, "p"))
+    with open_dict(without):
         del without.dynamics.loss["thin_targets"]
     assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
     thinned = make_cfg(["dynamics.loss.thin_targets=random"])

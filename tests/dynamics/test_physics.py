@@ -209,6 +209,35 @@ def test_inertia_is_built_in_and_the_network_adds_an_acceleration():
         np.testing.assert_allclose((pts[:, 2] - pred[1][:, 2]).numpy(), 3 * drop, rtol=1e-5)
 
 
+def test_a_first_order_integrator_moves_a_point_by_the_output_alone():
+    """x_{t+1} = x_t + vel_scale * a: a moving point with a zero output stops at once, and
+    a constant output moves it the same distance every step, whatever its history."""
+    sim = small_simulator(integrator="first_order").eval()
+    decoder_out = sim.network.decoder[-1]
+    pts, cls, shapes = scene(n=10)
+    still = shapes[:1].expand_as(shapes).clone()
+    hist = torch.tensor([0.003, 0.0, -0.002]).expand(len(pts), sim.n_history, 3).clone()
+    with torch.no_grad():
+        decoder_out.weight.zero_()
+        decoder_out.bias.zero_()
+        pred = rollout(sim, pts, cls, [still], horizon=3, init_history=hist)
+        np.testing.assert_allclose(pred.numpy(), pts.expand(3, -1, -1).numpy(), atol=1e-7)
+        decoder_out.bias.copy_(torch.tensor([0.5, 0.0, 0.0]))
+        pred = rollout(sim, pts, cls, [still], horizon=3, init_history=hist)
+        step = 0.5 * float(sim.vel_scale)
+        np.testing.assert_allclose((pred[:, :, 0] - pts[:, 0]).numpy(),
+                                   np.arange(1, 4)[:, None] * step * np.ones((1, len(pts))), rtol=1e-5)
+        np.testing.assert_allclose(pred[:, :, 1:].numpy(), pts[:, 1:].expand(3, -1, -1).numpy(), atol=1e-7)
+    assert sim.config["integrator"] == "first_order"            # rebuilt from a checkpoint as trained
+
+
+def test_the_integrator_is_a_known_one_and_first_order_has_no_gravity_prior():
+    with pytest.raises(ValueError, match="integrator='euler'; allowed: second_order, first_order"):
+        small_simulator(integrator="euler")
+    with pytest.raises(ValueError, match="gravity prior"):
+        small_simulator(integrator="first_order", gravity=[0.0, 0.0, -1.0])
+
+
 def test_random_walk_noise_keeps_positions_and_velocities_consistent():
     from intphys.dynamics.module import random_walk_noise
 
