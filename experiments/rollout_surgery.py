@@ -39,6 +39,8 @@ from intphys.shared.episode import read_episode
 from intphys.shared.pointsets import late_start, matched_chamfer
 
 VARIANTS = ("copy-last", "free", "hold", "simulator step", "truth", "truth held")
+PHASES = ("before the switch", "the switch", "after the switch")
+DISTANCE_BINS_M = (0.0, 0.02, 0.04, 0.08, np.inf)
 
 
 def switch_step(shapes: list[np.ndarray]) -> int:
@@ -104,15 +106,40 @@ def moving_shares(traj: np.ndarray, points: np.ndarray, k: int, threshold: float
     return np.asarray(rows).reshape(-1, 2)
 
 
+def one_step_by_distance(model, points: np.ndarray, class_id: np.ndarray, shapes: list[np.ndarray], k: int,
+                         bins=DISTANCE_BINS_M) -> dict[tuple[str, int], list[tuple[float, float, float]]]:
+    """Per (phase, distance bin i): [(model displacement, simulator displacement, share of
+    the particles)] of each step j -> j + 1 from the simulator's state and history, the
+    phase set by j against the switch step k, the distance from each particle to the
+    nearest shape point at frame j (metres; bins[i] <= d < bins[i + 1])."""
+    out: dict[tuple[str, int], list] = {}
+    for j in range(len(points) - 1):
+        phase = PHASES[0] if j < k else PHASES[1] if j == k else PHASES[2]
+        pred = _continue(model, list(points[:j + 1]), class_id, shapes, 1)[0]
+        moved = np.linalg.norm(pred - points[j], axis=1)
+        true = np.linalg.norm(points[j + 1] - points[j], axis=1)
+        shape_now = np.concatenate([s[j] for s in shapes])
+        dist = np.sqrt(((points[j][:, None] - shape_now[None]) ** 2).sum(-1)).min(1)
+        for i in range(len(bins) - 1):
+            sel = (dist >= bins[i]) & (dist < bins[i + 1])
+            if sel.any():
+                out.setdefault((phase, i), []).append((float(moved[sel].mean()), float(true[sel].mean()),
+                                                       float(sel.mean())))
+    return out
+
+
 def run(checkpoint: str | Path, split: str = "test", episodes: int = 6, max_particles: int = 300,
-        at: int | None = None, moving: float = 0.002, seed: int = 0) -> tuple[dict[str, float], dict[int, list]]:
-    """Mean late Chamfer per variant over the split's episodes, and per step after the
-    switch (counted from it: 1, 2, ...) the mean (simulator, model) moving shares."""
+        at: int | None = None, moving: float = 0.002, seed: int = 0) -> tuple[dict, dict, dict]:
+    """Mean late Chamfer per variant over the split's episodes; per step after the
+    switch (counted from it: 1, 2, ...) the mean (simulator, model) moving shares; per
+    (phase, distance bin) the mean (model, simulator displacement, share) of
+    ``one_step_by_distance``."""
     model = load_dynamics(checkpoint)
     index = DatasetIndex.load(Path(checkpoint).resolve().parents[2])
     stride = model.frame_stride
     scores: dict[str, list[float]] = {name: [] for name in VARIANTS}
     shares: dict[int, list] = {}
+    by_distance: dict[tuple[str, int], list] = {}
     for path in index.episode_paths(split)[:episodes]:
         ep = read_episode(path, images=False)
         free = model.kind_of_class.numpy()[ep.class_id.astype(np.int64)] >= 0
@@ -126,19 +153,33 @@ def run(checkpoint: str | Path, split: str = "test", episodes: int = 6, max_part
             scores[name].append(value)
         for j, row in enumerate(moving_shares(trajectories["truth"], points, k, moving), start=1):
             shares.setdefault(j, []).append(row)
+        for key, rows in one_step_by_distance(model, points, ep.class_id[keep], shapes, k).items():
+            by_distance.setdefault(key, []).extend(rows)
     if not scores["free"]:
         raise SystemExit(f"the {split} split has no episode")
     return ({name: float(np.mean(v)) for name, v in scores.items()},
-            {j: np.mean(rows, axis=0).tolist() for j, rows in shares.items()})
+            {j: np.mean(rows, axis=0).tolist() for j, rows in shares.items()},
+            {key: np.mean(by_distance[key], axis=0).tolist() for key in sorted(
+                by_distance, key=lambda key: (PHASES.index(key[0]), key[1]))})
 
 
-def markdown(scores: dict[str, float], shares: dict[int, list]) -> str:
+def _bin_name(i: int, bins=DISTANCE_BINS_M) -> str:
+    lo, hi = bins[i], bins[i + 1]
+    return f"> {lo * 100:g} cm" if np.isinf(hi) else f"{lo * 100:g}-{hi * 100:g} cm"
+
+
+def markdown(scores: dict[str, float], shares: dict[int, list], by_distance: dict | None = None) -> str:
     floor = scores["copy-last"]
     lines = ["| rollout | late Chamfer (m) | x copy-last |", "|---|---|---|"]
     lines += [f"| {name} | {value:.4f} | {value / floor:.2f} x |" for name, value in scores.items()]
     lines += ["", "| step after the switch | moving share, simulator | moving share, model from the truth |",
               "|---|---|---|"]
     lines += [f"| {j} | {sim:.2f} | {mod:.2f} |" for j, (sim, mod) in shares.items()]
+    if by_distance:
+        lines += ["", "| one step from the truth | distance to the shapes | share of the particles | "
+                  "model's displacement (mm) | simulator's (mm) |", "|---|---|---|---|---|"]
+        lines += [f"| {phase} | {_bin_name(i)} | {share:.2f} | {1e3 * mod:.1f} | {1e3 * sim:.1f} |"
+                  for (phase, i), (mod, sim, share) in by_distance.items()]
     return "\n".join(lines)
 
 
@@ -151,8 +192,7 @@ def main(argv=None) -> None:
     ap.add_argument("--at", type=int, default=None, help="switch step k (k -> k+1); default: the shapes' largest rise")
     ap.add_argument("--moving", type=float, default=0.002, help="metres per step that count as moving")
     args = ap.parse_args(argv)
-    scores, shares = run(args.checkpoint, args.split, args.episodes, args.max_particles, args.at, args.moving)
-    print(markdown(scores, shares))
+    print(markdown(*run(args.checkpoint, args.split, args.episodes, args.max_particles, args.at, args.moving)))
 
 
 if __name__ == "__main__":

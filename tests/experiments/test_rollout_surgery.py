@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from persistence import persistence_checkpoint, persistence_model
 
-from experiments.rollout_surgery import VARIANTS, late_scores, main, moving_shares, run, surgery, switch_step
+from experiments.rollout_surgery import (PHASES, VARIANTS, late_scores, main, moving_shares, one_step_by_distance,
+                                        run, surgery, switch_step)
 
 
 def moving_episode(T=7, speed=0.01):
@@ -48,17 +49,30 @@ def test_cut_rollouts_of_a_model_that_keeps_each_velocity():
     shares = moving_shares(out["truth"], points, k, threshold=0.005)
     np.testing.assert_array_equal(shares, np.ones((steps - k - 1, 2)))     # both move 1 cm a step
     np.testing.assert_array_equal(moving_shares(out["truth held"], points, k, 0.005)[:, 1], 0.0)
+    # One step from the truth keeps each point's true velocity: 1 cm, as the simulator's,
+    # except from frame 0, where the history is at rest. The points sit 20-22 cm from the
+    # plate (the last bin); steps 0-2, 3, 4-5 by phase.
+    by_distance = one_step_by_distance(model, points, np.ones(3, np.int64), [plate], k)
+    assert sorted(by_distance) == sorted((phase, 3) for phase in PHASES)
+    assert [len(by_distance[(phase, 3)]) for phase in PHASES] == [3, 1, 2]
+    np.testing.assert_allclose(by_distance[(PHASES[0], 3)], [(0.0, 0.01, 1.0)] + [(0.01, 0.01, 1.0)] * 2, atol=1e-6)
+    for phase in PHASES[1:]:
+        rows = by_distance[(phase, 3)]
+        np.testing.assert_allclose(rows, [(0.01, 0.01, 1.0)] * len(rows), atol=1e-6)
     with pytest.raises(ValueError, match="switch step 6; allowed: 0 .. 5"):
         surgery(model, points, np.ones(3, np.int64), [plate], 6)
 
 
 def test_the_tables_from_a_checkpoint_and_its_dataset(pour, capsys):
     ckpt = persistence_checkpoint(pour, "persistence")
-    scores, shares = run(ckpt, split="train", episodes=2, at=2)
+    scores, shares, by_distance = run(ckpt, split="train", episodes=2, at=2)
     assert set(scores) == set(VARIANTS) and all(np.isfinite(list(scores.values())))
     assert scores["free"] == pytest.approx(scores["copy-last"], rel=1e-6)   # at rest, no change of motion
     assert scores["truth held"] < scores["copy-last"]                        # the poured liquid has moved
     assert list(shares) == list(range(1, len(shares) + 1)) and shares
+    assert {phase for phase, _ in by_distance} == set(PHASES)
+    assert all(abs(sum(share for (p, _), (_, _, share) in by_distance.items() if p == phase) - 1) < 1e-6
+               for phase in PHASES)                                          # the bins hold every particle
     main([str(ckpt), "--split", "train", "--episodes", "1", "--at", "2"])
     out = capsys.readouterr().out
-    assert "| truth held |" in out and "| step after the switch |" in out
+    assert "| truth held |" in out and "| step after the switch |" in out and "| the switch | " in out
