@@ -52,9 +52,9 @@ hydra:
   job:
     chdir: false
   run:
-    dir: outputs/${scenario.name}/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: outputs/${scenario.name}/${scale.name}/${now:%Y-%m-%d_%H-%M-%S_%f}
   sweep:
-    dir: multirun/${scenario.name}/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/${scenario.name}/${scale.name}/${now:%Y-%m-%d_%H-%M-%S_%f}
     subdir: ${hydra:job.num}
 
 # Evaluation (stage=evaluate).

@@ -235,3 +235,28 @@ def test_fast_actions_settings_default_to_the_scenes_last_interpolate_setting():
 
     assert fast_actions_settings(compose_cfg(["scenario=granular_push"])) == ["env4"]
     assert fast_actions_settings(compose_cfg(["eval.fast_actions_settings=[env1,env2]"])) == ["env1", "env2"]
+
+
+
+@pytest.mark.parametrize("experiment", [None, "paper_table", "ablations", "delta_ablation", "spacing_ablation",
+                                        "tradeoff"])
+def test_two_runs_started_in_the_same_second_write_to_different_folders(experiment):
+    # A folder per second let two runs launched together (a shell loop, a queue) share
+    # one: the second's .hydra and eval/ landed in the first's.
+    import re
+    from datetime import datetime
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from intphys.shared.compose import CONF_DIR
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[f"experiment={experiment}"] if experiment else [],
+                      return_hydra_config=True)
+    first = datetime(2026, 12, 20, 4, 36, 23, 1000)
+    second = first.replace(microsecond=2000)
+    for group in ("run", "sweep"):
+        raw = OmegaConf.to_container(cfg.hydra[group], resolve=False)["dir"]
+        pattern = re.search(r"\$\{now:([^}]*)\}", raw).group(1)
+        assert first.strftime(pattern) != second.strftime(pattern), f"hydra.{group}.dir={raw}"

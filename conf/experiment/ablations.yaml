@@ -5,7 +5,7 @@
 #   python -m experiments.collect multirun/ablations/small/<time>
 hydra:
   sweep:
-    dir: multirun/ablations/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/ablations/${scale.name}/${now:%Y-%m-%d_%H-%M-%S_%f}
   sweeper:
     params:
       scenario: fluid_pour,fluid_cube_shake,granular_push

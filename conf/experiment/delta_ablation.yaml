@@ -5,7 +5,7 @@
 #   python -m experiments.collect multirun/delta_ablation/small/<time>
 hydra:
   sweep:
-    dir: multirun/delta_ablation/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/delta_ablation/${scale.name}/${now:%Y-%m-%d_%H-%M-%S_%f}
   sweeper:
     params:
       scenario: fluid_pour,fluid_cube_shake,granular_push

@@ -8,7 +8,7 @@
 #   python -m experiments.collect multirun/paper_table/small/<time>
 hydra:
   sweep:
-    dir: multirun/paper_table/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/paper_table/${scale.name}/${now:%Y-%m-%d_%H-%M-%S_%f}
   sweeper:
     params:
       scenario: fluid_pour,fluid_cube_shake,granular_push

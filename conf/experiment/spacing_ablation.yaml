@@ -7,7 +7,7 @@ defaults:
   - override /scenario: granular_push
 hydra:
   sweep:
-    dir: multirun/spacing_ablation/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/spacing_ablation/${scale.name}/${now:%Y-%m-%d_%H-%M-%S_%f}
   sweeper:
     params:
       ablation: none,no_spacing

@@ -5,7 +5,7 @@
 #   python -m experiments.collect multirun/tradeoff/small/<time>
 hydra:
   sweep:
-    dir: multirun/tradeoff/${scale.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/tradeoff/${scale.name}/${now:%Y-%m-%d_%H-%M-%S_%f}
   sweeper:
     params:
       dynamics.graph.delta_scale: 0.75,1.0,1.5
