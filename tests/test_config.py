@@ -260,3 +260,10 @@ def test_two_runs_started_in_the_same_second_write_to_different_folders(experime
         raw = OmegaConf.to_container(cfg.hydra[group], resolve=False)["dir"]
         pattern = re.search(r"\$\{now:([^}]*)\}", raw).group(1)
         assert first.strftime(pattern) != second.strftime(pattern), f"hydra.{group}.dir={raw}"
+
+
+def test_a_first_order_integrator_refuses_the_gravity_prior():
+    cfg = compose_cfg(["dynamics.integrator=first_order", "dynamics.gravity_prior=true"])
+    with pytest.raises(ConfigError, match="dynamics.gravity_prior=True.*false with dynamics.integrator=first_order"):
+        validate(cfg)
+    validate(compose_cfg(["dynamics.integrator=first_order"]))

@@ -35,9 +35,10 @@ one-step physics of true states, e.g. a pile that stops when the pusher does (do
 ``rotate_z`` (training windows only) turns every sample by its own random angle about the
 vertical axis through ``pivot`` (x, y): free points, history, targets and shape points
 alike. Gravity is vertical and the model sees only relative positions, so a turned window
-is as true a sample of the physics as the stored one; the network has no rotation
-symmetry of its own and, from 10 episodes, learns the plate's push only in the directions
-the episodes happen to hold (docs/dynamics.md, "Turned windows").
+is as true a sample of the physics as the stored one, and the network, which has no
+rotation symmetry of its own, sees every push direction instead of the ten the training
+episodes hold. On GranularPush's oracle it changed nothing (docs/dynamics.md, "Where the
+late error comes from"), so it is off by default.
 
 Batches are *packed*: point tensors of the B samples are concatenated with a ``batch``
 vector (sample index per point), no padding. ``source="particles"`` serves the
@@ -237,7 +238,6 @@ class RolloutWindows(Dataset):
             "correspondence": ep.correspondence,
             "origin": f"episode {ep.name} frames {t0}-{t0 + H}",
         }
-
 
     def _turn(self):
         """A random rotation about the vertical through the pivot: ``turn(x)`` maps an

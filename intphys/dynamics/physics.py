@@ -48,9 +48,9 @@ clamped axis becomes 0) and the clamped count is reported.
 ``integrator="first_order"`` drops the built-in inertia: x_{t+1} = x_t + vel_scale * a,
 the output is the step's displacement (the history still enters as a feature). For
 matter whose motion friction stops within a step once the pusher stops (GranularPush's
-grains move 0.4 mm in the step the plate lifts), the second-order form has to learn to
-cancel each grain's own velocity exactly, and an under-braked grain drifts
-(docs/dynamics.md, "A first-order integrator"). Normalised inputs and
+grains move 0.4 mm in the step the plate lifts) the second-order form has to learn to
+cancel each grain's own velocity; on GranularPush's oracle the first-order form scored as
+the default (docs/dynamics.md, "Where the late error comes from"). Normalised inputs and
 outputs are clipped to ``+-feature_clip`` so that extreme inputs (huge shape
 velocities) give a finite, bounded result.
 """
