@@ -46,7 +46,7 @@ DISTANCE_BINS_M = (0.0, 0.02, 0.04, 0.08, np.inf)
 def switch_step(shapes: list[np.ndarray]) -> int:
     """The step k (k -> k + 1) in which the shapes' mean height rises most; shapes per
     shape (T', M_i, 3) at the model's frames. Raises when no shape rises."""
-    heights = np.concatenate([s for s in shapes], axis=1).mean(1)[:, 2]
+    heights = np.concatenate(shapes, axis=1).mean(1)[:, 2]
     rise = np.diff(heights)
     if not len(rise) or rise.max() <= 0:
         raise ValueError("no shape rises in this episode: give the switch step with --at")
