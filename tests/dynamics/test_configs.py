@@ -14,6 +14,21 @@ from intphys.shared.config import dynamics_epochs
 from .conftest import small_simulator
 
 
+def assert_neutral_until_set(make_cfg, base, without, path: str, setting: str) -> None:
+    """Deleting ``dynamics.<path>`` from ``without`` keeps its model key equal to ``base``'s,
+    and ``dynamics.<path>=<setting>`` changes it."""
+    from omegaconf import open_dict
+
+    *parents, leaf = path.split(".")
+    node = without.dynamics
+    for part in parents:
+        node = node[part]
+    with open_dict(without):
+        del node[leaf]
+    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p"), path
+    assert stage.dynamics_key(make_cfg([f"dynamics.{path}={setting}"]), "p") != stage.dynamics_key(base, "p"), path
+
+
 def test_paper_scale_carries_the_supplement_numbers(make_cfg):
     cfg = make_cfg(["scale=paper"])
     d = cfg.dynamics
@@ -94,32 +109,16 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
         del unset.dynamics["bounds_gradient"]
     assert stage.dynamics_key(clamped, "p") == stage.dynamics_key(unset, "p")
     assert stage.dynamics_key(straight, "p") != stage.dynamics_key(clamped, "p")
-    with open_dict(without):
-        del without.dynamics.network["zero_init_output"]
-    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
-    assert (stage.dynamics_key(make_cfg(["dynamics.network.zero_init_output=true"]), "p")
-            != stage.dynamics_key(base, "p"))
-    with open_dict(without):
-        del without.dynamics["acceleration_unit"]
-    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
-    assert (stage.dynamics_key(make_cfg(["dynamics.acceleration_unit=data"]), "p")
-            != stage.dynamics_key(base, "p"))
+    for path, setting in (("network.zero_init_output", "true"), ("acceleration_unit", "data")):
+        assert_neutral_until_set(make_cfg, base, without, path, setting)
     with open_dict(without):
         del without.dynamics.data["observed_windows"]
     assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
     mixed = make_cfg(["scenario=granular_push", "baseline=gt_particles", "dynamics.data.observed_windows=true"])
     assert stage.dynamics_key(mixed, "p") != stage.dynamics_key(
         make_cfg(["scenario=granular_push", "baseline=gt_particles"]), "p")
-    with open_dict(without):
-        del without.dynamics.data["rotate_z"]
-    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
-    assert (stage.dynamics_key(make_cfg(["dynamics.data.rotate_z=true"]), "p")
-            != stage.dynamics_key(base, "p"))
-    with open_dict(without):
-        del without.dynamics["integrator"]
-    assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
-    assert (stage.dynamics_key(make_cfg(["dynamics.integrator=first_order"]), "p")
-            != stage.dynamics_key(base, "p"))
+    for path, setting in (("data.rotate_z", "true"), ("integrator", "first_order")):
+        assert_neutral_until_set(make_cfg, base, without, path, setting)
     with open_dict(without):
         del without.dynamics.loss["thin_targets"]
     assert stage.dynamics_key(base, "p") == stage.dynamics_key(without, "p")
