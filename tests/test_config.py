@@ -70,6 +70,8 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.integrator", "euler", "dynamics.integrator='euler'"),
     ("dynamics.network.global_context", "yes", "dynamics.network.global_context='yes'"),
     ("dynamics.network.zero_init_output", 1, "dynamics.network.zero_init_output=1"),
+    ("dynamics.network.coarse_steps", -1, "dynamics.network.coarse_steps=-1"),
+    ("dynamics.graph.coarse_cell_scale", 0, "dynamics.graph.coarse_cell_scale=0"),
     ("perception.encoder.backbone", "vgg16", "perception.encoder.backbone='vgg16'"),
     ("perception.field.width", 0, "perception.field.width=0"),
     ("perception.field.combine_layer", 99, "perception.field.combine_layer=99"),

@@ -34,6 +34,7 @@ network:
   layer_norm: false           # GNS-style LayerNorm on encodings, edge effects, node updates
   global_context: false       # a per-sample latent fed to every node update: reach across the whole graph in one step (network.py)
   zero_init_output: false     # the decoder's last layer starts at 0: an untrained model predicts no acceleration
+  coarse_steps: 0             # K message-passing steps per step on a level of occupied cells (network.py); 0 = none
 
 graph:
   delta_scale: 1.0            # x scenario.delta (the neighbour-threshold ablations)
@@ -45,6 +46,7 @@ graph:
   shape_spacing: 0.5          # thin shape surface points to one per (x delta) voxel
   rigid_link_radius: 1.0      # x delta: rigid points chained closer than this are one body
   feature_clip: 100.0         # bound on normalised velocities in and out
+  coarse_cell_scale: 2.0      # x delta: the cell size of the network's cell level (network.coarse_steps > 0)
 
 loss:
   chamfer_weight: 1.0

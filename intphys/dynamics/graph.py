@@ -13,7 +13,14 @@ passing). Two edge kinds:
   point sees the floor it lands on within one step).
 
 Each receiver keeps at most ``max_neighbours`` senders per kind (the nearest ones), so
-memory is bounded however dense a cloud gets. Everything is vectorised over points;
+memory is bounded however dense a cloud gets.
+
+``build_coarse_graph`` adds a second, coarser level: the free points of a sample are
+pooled into cubic cells (a voxel grid anchored at the sample's lowest free point, so
+shifting a scene shifts its cells), each occupied cell is one coarse node at its points'
+centroid, and coarse nodes within reach of each other are linked. Edges exist only
+between occupied cells: a message on this level travels through the matter, one cell
+per step, not through empty space. Everything is vectorised over points;
 the only Python loops run over samples of a batch and over row chunks of large sets.
 """
 
@@ -146,6 +153,62 @@ def build_graph(free_pos: torch.Tensor, free_batch: torch.Tensor, shape_pos: tor
         return torch.cat(xs) if xs else torch.zeros(0, dtype=torch.long, device=dev)
 
     return Graph(recv=cat(recv), send=cat(send), n_free=N, n_shape=S)
+
+
+@dataclass
+class CoarseGraph:
+    """The free points pooled into C occupied cells, and edges between cells.
+
+    cluster (N,) int64 cell of each free point (0..C-1, cells of one sample contiguous,
+    samples in order); centre (C, 3) the cells' centroids, metres; batch (C,) sample of each
+    cell; recv, send (E_c,) int64 cell indices, sorted by receiver; cell: the cell size, m.
+    """
+
+    cluster: torch.Tensor
+    centre: torch.Tensor
+    batch: torch.Tensor
+    recv: torch.Tensor
+    send: torch.Tensor
+    cell: float
+
+    @property
+    def n_clusters(self) -> int:
+        return len(self.centre)
+
+    def edge_features(self) -> torch.Tensor:
+        """(E_c, 4): the receiver's centroid minus the sender's, in cells, and its length."""
+        rel = (self.centre[self.recv] - self.centre[self.send]) / self.cell
+        dist = (rel * rel).sum(-1, keepdim=True).add(1e-12).sqrt()
+        return torch.cat([rel, dist], dim=1)
+
+
+def build_coarse_graph(free_pos: torch.Tensor, free_batch: torch.Tensor, n_samples: int, cell: float,
+                       reach: float, max_neighbours: int = 26) -> CoarseGraph:
+    """Cells of size ``cell`` over free_pos (N, 3) (free_batch (N,) sorted sample index) and
+    edges between cells whose centroids lie within ``reach`` metres (at most
+    ``max_neighbours`` nearest per cell; 26 is a cell's full ring of neighbours)."""
+    dev = free_pos.device
+    with torch.no_grad():
+        pos = free_pos.detach()
+        if len(pos) == 0:
+            empty = torch.zeros(0, dtype=torch.long, device=dev)
+            return CoarseGraph(empty, pos.new_zeros(0, 3), empty, empty, empty, float(cell))
+        origin = pos.new_full((n_samples, 3), float("inf")).scatter_reduce(
+            0, free_batch[:, None].expand(-1, 3), pos, reduce="amin")
+        ijk = torch.floor((pos - origin[free_batch]) / float(cell)).long()
+        span = int(ijk.max()) + 1
+        # One integer per (sample, cell), the sample most significant: unique's sorted
+        # order keeps each sample's cells contiguous and the samples in order.
+        key = ((free_batch * span + ijk[:, 0]) * span + ijk[:, 1]) * span + ijk[:, 2]
+        keys, cluster = torch.unique(key, return_inverse=True)
+        C = len(keys)
+        count = pos.new_zeros(C).index_add(0, cluster, pos.new_ones(len(pos)))
+        centre = pos.new_zeros(C, 3).index_add(0, cluster, pos) / count[:, None]
+        batch = torch.div(keys, span ** 3, rounding_mode="floor")
+        graph = build_graph(centre, batch, centre.new_zeros(0, 3), batch.new_zeros(0), reach, max_neighbours,
+                            n_samples)
+    return CoarseGraph(cluster=cluster, centre=centre, batch=batch, recv=graph.recv, send=graph.send,
+                       cell=float(cell))
 
 
 def connected_components(pos: torch.Tensor, batch: torch.Tensor, radius: float) -> torch.Tensor:

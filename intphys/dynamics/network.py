@@ -35,6 +35,22 @@ context-only nodes after them (an empty mean is 0). Messages along edges travel 
 per step; the context reaches every node of the graph in one, so a push felt at one end of
 a pile can move its far end within the same model step. It also runs the reference
 forward in inference.
+
+``coarse_steps=K > 0`` adds a coarser graph level (graph.py's ``CoarseGraph``): the decoded
+nodes are pooled into C cells, and cells are linked to their occupied neighbours. Every
+step, before the node update,
+
+    pool          u_c = mean_{v in c} h_v                              over the decoded nodes of cell c
+    for k = 1..K:
+      cell effect m_ce = P_ce([z_ce, u_recv, u_send])                  z_ce = Q_ce(x_ce), 1 linear layer + ReLU
+      cell update u_c  = P_cv([u_c, sum_{ce -> c} m_ce]) + u_c         1 linear layer + ReLU, residual
+    node update   h_v = P_v([z_v, h_v, sum_{e -> v} m_e, (g_{b(v)}), u_{c(v)}]) + h_v
+
+(context-only nodes get no u). A message on the cell level crosses one cell per
+cell step, along occupied cells only: K steps of 4 cm cells carry a push through a pile
+in one model step where fine edges of 2 cm reach one neighbour, and unlike the global
+context it reaches the grains in contact with the pushed ones, not the whole sample
+alike. It also runs the reference forward in inference.
 """
 
 from __future__ import annotations
@@ -42,6 +58,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from intphys.dynamics.graph import CoarseGraph
 from intphys.dynamics.kernels import Kernels
 
 
@@ -89,6 +106,9 @@ class EncodePropagateDecode(nn.Module):
             ``forward`` then needs ``batch`` and ``n_graphs``.
         zero_init_output: the decoder's last layer starts at zero, so the untrained network
             outputs 0 for every node (no acceleration: the matter keeps its velocity).
+        coarse_steps: K message-passing steps on the cell level per step (module
+            docstring; 0: no cell level); ``forward`` then needs ``coarse``.
+        coarse_edge_in: feature size of a cell edge (graph.py: 4).
 
     ``matmul_dtype`` (runtime attribute, not saved; default float32) is the dtype of the
     inference kernels' matrix products (``torch.bfloat16``: the CPU's AMX / AVX-512 BF16).
@@ -96,19 +116,28 @@ class EncodePropagateDecode(nn.Module):
 
     def __init__(self, node_in: int, edge_in: int, out: int, hidden: int = 150, steps: int = 2,
                  encoder_layers: int = 3, encoder_final_relu: bool = True, layer_norm: bool = False,
-                 global_context: bool = False, zero_init_output: bool = False):
+                 global_context: bool = False, zero_init_output: bool = False, coarse_steps: int = 0,
+                 coarse_edge_in: int = 4):
         super().__init__()
         if steps < 1:
             raise ValueError(f"steps={steps}; allowed: an integer >= 1")
+        if coarse_steps < 0:
+            raise ValueError(f"coarse_steps={coarse_steps}; allowed: an integer >= 0")
         self.steps = steps
         self.encoder_final_relu = encoder_final_relu
         self.node_encoder = mlp(node_in, hidden, hidden, encoder_layers, final_relu=encoder_final_relu)  # Q_v
         self.edge_encoder = mlp(edge_in, hidden, hidden, encoder_layers, final_relu=encoder_final_relu)  # Q_e
         self.global_context = bool(global_context)
         self.edge_propagator = Propagator(3, hidden)                                                      # P_e
-        self.node_propagator = Propagator(4 if self.global_context else 3, hidden)                        # P_v
+        self.coarse_steps = int(coarse_steps)
+        self.node_propagator = Propagator(3 + self.global_context + (self.coarse_steps > 0), hidden)       # P_v
         if self.global_context:
             self.context_propagator = Propagator(2, hidden)                                               # P_g
+        if self.coarse_steps:
+            self.coarse_edge_encoder = mlp(coarse_edge_in, hidden, hidden, encoder_layers,
+                                           final_relu=encoder_final_relu)                                 # Q_ce
+            self.coarse_edge_propagator = Propagator(3, hidden)                                           # P_ce
+            self.coarse_node_propagator = Propagator(2, hidden)                                           # P_cv
         self.decoder = mlp(hidden, hidden, out, 2, final_relu=False)
         if zero_init_output:
             # A deep untrained network sends rollouts from rest to the scene bounds, where the
@@ -126,19 +155,23 @@ class EncodePropagateDecode(nn.Module):
     @property
     def runs_inference_kernels(self) -> bool:
         """Whether inference runs ``kernels.py`` (and so ``matmul_dtype``): not with LayerNorm
-        or the global context, which run the reference forward in float32 throughout."""
-        return not self.layer_norm and not self.global_context
+        the global context or the cell level, which run the reference forward in float32."""
+        return not self.layer_norm and not self.global_context and not self.coarse_steps
 
     def forward(self, x_v: torch.Tensor, x_e: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
                 n_out: int | None = None, batch: torch.Tensor | None = None,
-                n_graphs: int | None = None) -> torch.Tensor:
+                n_graphs: int | None = None, coarse: CoarseGraph | None = None) -> torch.Tensor:
         """x_v (V, F_v), x_e (E, F_e), recv/send (E,) node indices -> (n_out, O) for nodes 0..n_out-1.
 
         batch (V,) graph index of every node and n_graphs (B) are needed with
-        ``global_context`` (and ignored without it)."""
+        ``global_context`` (and ignored without it); ``coarse`` (cells of the n_out decoded
+        nodes) with ``coarse_steps`` > 0."""
         n_out = len(x_v) if n_out is None else n_out
         if self.global_context and (batch is None or n_graphs is None):
             raise ValueError("global_context=True needs the nodes' graph index: pass batch (V,) and n_graphs")
+        if self.coarse_steps and (coarse is None or len(coarse.cluster) != n_out):
+            raise ValueError(f"coarse_steps={self.coarse_steps} needs the cell of every decoded node: pass coarse "
+                             f"(a CoarseGraph over the {n_out} decoded nodes)")
         if not torch.is_grad_enabled() and self.runs_inference_kernels:
             return self.kernels.infer(self, x_v, x_e, recv, send, n_out)
         P_e, P_v = self.edge_propagator, self.node_propagator
@@ -146,6 +179,9 @@ class EncodePropagateDecode(nn.Module):
         z_v, z_e = norm["node"](self.node_encoder(x_v)), norm["edge"](self.edge_encoder(x_e))
         edge_term = P_e.part(0, z_e) + P_e.linear.bias           # W_e z_e + b: the same every step
         node_term = P_v.part(0, z_v) + P_v.linear.bias
+        if self.coarse_steps:
+            P_ce = self.coarse_edge_propagator
+            coarse_edge_term = P_ce.part(0, self.coarse_edge_encoder(coarse.edge_features())) + P_ce.linear.bias
         h = z_v
         for _ in range(self.steps):
             m = norm["effect"](torch.relu(edge_term + P_e.part(1, h)[recv] + P_e.part(2, h)[send]))    # P_e
@@ -153,6 +189,9 @@ class EncodePropagateDecode(nn.Module):
             update = node_term + P_v.part(1, h) + P_v.part(2, agg)
             if self.global_context:
                 update = update + P_v.part(3, self._context(h, batch, n_graphs, n_out))[batch]          # g_{b(v)}
+            if self.coarse_steps:
+                cells = self._cells(h[:n_out], coarse, coarse_edge_term)
+                update[:n_out] += P_v.part(3 + self.global_context, cells)[coarse.cluster]            # u_{c(v)}
             h = norm["node_update"](torch.relu(update)) + h                                           # P_v, residual
         return self.decoder(h[:n_out])
 
@@ -164,6 +203,18 @@ class EncodePropagateDecode(nn.Module):
         means = [segment_mean(h[mask], batch[mask], n_graphs) for mask in (decoded, ~decoded)]
         P_g = self.context_propagator
         return torch.relu(P_g.part(0, means[0]) + P_g.part(1, means[1]) + P_g.linear.bias)
+
+
+    def _cells(self, h_out: torch.Tensor, coarse: CoarseGraph, edge_term: torch.Tensor) -> torch.Tensor:
+        """Cell states u (C, H) from the decoded nodes' states h_out (n_out, H): pooled,
+        then ``coarse_steps`` residual message-passing steps between cells."""
+        P_ce, P_cv = self.coarse_edge_propagator, self.coarse_node_propagator
+        u = segment_mean(h_out, coarse.cluster, coarse.n_clusters)
+        for _ in range(self.coarse_steps):
+            m = torch.relu(edge_term + P_ce.part(1, u)[coarse.recv] + P_ce.part(2, u)[coarse.send])
+            agg = u.new_zeros(u.shape).index_add(0, coarse.recv, m)
+            u = torch.relu(P_cv.part(0, u) + P_cv.part(1, agg) + P_cv.linear.bias) + u
+        return u
 
 
 def segment_mean(x: torch.Tensor, index: torch.Tensor, n: int) -> torch.Tensor:

@@ -45,6 +45,12 @@ rigid materials the displacements of each body are projected on a rigid motion
 (``rigid.py``); positions are clamped into the scene bounds (the velocity along a
 clamped axis becomes 0) and the clamped count is reported.
 
+With a cell level in the network (``network.coarse_steps`` > 0) the free points are also
+pooled into cubic cells of ``coarse_cell`` metres (default 2 ``radius``) at their frame-t
+positions, cells whose centroids lie within 2 cells are linked (graph.py,
+``build_coarse_graph``): a cell's centroid is at most two cells from a face, edge or corner
+neighbour's.
+
 ``integrator="first_order"`` drops the built-in inertia: x_{t+1} = x_t + vel_scale * a,
 the output is the step's displacement (the history still enters as a feature). For
 matter whose motion friction stops within a step once the pusher stops (GranularPush's
@@ -65,7 +71,7 @@ import torch
 from hydra.utils import instantiate
 from torch import nn
 
-from intphys.dynamics.graph import build_graph, connected_components
+from intphys.dynamics.graph import build_coarse_graph, build_graph, connected_components
 from intphys.dynamics.rigid import rigid_projection
 from intphys.shared.config import BOUNDS_GRADIENTS, INTEGRATORS, SHAPE_POSES
 from intphys.shared.materials import class_materials
@@ -147,6 +153,8 @@ class ParticleSimulator(nn.Module):
             displacement that overshot. Only training sees a difference.
         integrator: ``second_order`` (x + v + acc_scale a) or ``first_order`` (x + vel_scale
             a; module docstring). ``gravity`` must be None with ``first_order``.
+        coarse_cell: cell size of the network's cell level, metres (default 2 ``radius``;
+            used only with ``network.coarse_steps`` > 0).
     The constructor arguments are kept in ``self.config`` (plain values) so a checkpoint
     can rebuild the module; ``vel_scale``, ``acc_scale``, ``radius`` and ``bounds`` are
     also buffers.
@@ -159,7 +167,7 @@ class ParticleSimulator(nn.Module):
                  feature_clip: float = 100.0, gravity: Sequence[float] | None = None, frame_stride: int = 1,
                  shape_velocities: bool = True, shape_pose: str = "current", boundary_features: bool = False,
                  shape_radius: float | None = None, bounds_gradient: str = "none",
-                 integrator: str = "second_order"):
+                 integrator: str = "second_order", coarse_cell: float | None = None):
         super().__init__()
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator={integrator!r}; allowed: {', '.join(INTEGRATORS)}")
@@ -186,6 +194,7 @@ class ParticleSimulator(nn.Module):
             "shape_radius": None if shape_radius is None else float(shape_radius),
             "bounds_gradient": bounds_gradient,
             "integrator": integrator,
+            "coarse_cell": None if coarse_cell is None else float(coarse_cell),
         }
         self.integrator = integrator
         self.bounds_gradient = bounds_gradient
@@ -210,6 +219,9 @@ class ParticleSimulator(nn.Module):
         self.edge_in = 4 + 2 * self.n_types
         net_cfg = {k: v for k, v in dict(network).items() if k != "_partial_"}
         self.network = instantiate(net_cfg, node_in=self.node_in, edge_in=self.edge_in, out=3)
+        if coarse_cell is not None and not coarse_cell > 0:
+            raise ValueError(f"coarse_cell={coarse_cell}; allowed: a length > 0 (metres) or None")
+        self.coarse_cell = float(coarse_cell) if coarse_cell is not None else 2.0 * float(radius)
         self.register_buffer("vel_scale", torch.tensor(float(vel_scale)))
         self.register_buffer("acc_scale", torch.tensor(float(acc_scale)))
         self.register_buffer("gravity", torch.tensor(gravity if gravity is not None else [0.0, 0.0, 0.0],
@@ -298,7 +310,11 @@ class ParticleSimulator(nn.Module):
         x_v = self.node_features(torch.cat([state.hist, shape_hist]), types, pos_all)
         x_e = self.edge_features(pos_all, types, graph.recv, send)
         node_batch = torch.cat([state.batch, shape_batch[used]])
-        out = self.network(x_v, x_e, graph.recv, send, n_out=N, batch=node_batch, n_graphs=n_samples)
+        coarse = None
+        if self.network.coarse_steps:
+            coarse = build_coarse_graph(state.pos, state.batch, n_samples, self.coarse_cell, 2.0 * self.coarse_cell)
+        out = self.network(x_v, x_e, graph.recv, send, n_out=N, batch=node_batch, n_graphs=n_samples,
+                           coarse=coarse)
         if self.integrator == "first_order":
             disp = out.clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
         else:

@@ -129,6 +129,7 @@ def build_simulator(cfg: DictConfig, index: DatasetIndex, vel_scale: float,
         shape_pose=str(d.shape_pose), boundary_features=bool(d.get("boundary_features", False)),
         bounds_gradient=str(d.get("bounds_gradient", "none")),
         integrator=str(d.get("integrator", "second_order")),
+        coarse_cell=float(g.get("coarse_cell_scale", 2.0)) * radius,
         shape_radius=None if g.get("shape_radius_scale", 1.0) == 1.0 else float(g.shape_radius_scale) * radius)
 
 

@@ -291,12 +291,16 @@ def validate_dynamics(d: DictConfig) -> None:
         _positive_int(d.network, key)
     for key in ("encoder_final_relu", "layer_norm", "global_context", "zero_init_output"):
         _bool(d.network, key)
+    if "coarse_steps" in d.network:
+        _positive_int(d.network, "coarse_steps", minimum=0)
     g = d.graph
     for key in ("delta_scale", "scale_delta_factor", "shape_spacing", "rigid_link_radius", "feature_clip"):
         _positive_float(g, key)
     _positive_int(g, "max_neighbours")
     if "shape_radius_scale" in g:
         _positive_float(g, "shape_radius_scale")
+    if "coarse_cell_scale" in g:
+        _positive_float(g, "coarse_cell_scale")
     for key in ("chamfer_weight", "spacing_weight", "emd_weight", "position_weight"):
         _non_negative_float(d.loss, key)
     _optional_positive_float(d.loss, "d_min_factor")

@@ -13,7 +13,7 @@ BOUNDS = [[-1.0, -1.0, 0.0], [1.0, 1.0, 1.0]]
 
 def small_simulator(materials=("fluid",), classes=None, n_history=3, radius=0.1, bounds=BOUNDS,
                     seed=0, shape_pose="current", bounds_gradient="none", integrator="second_order",
-                    gravity=None, **network) -> ParticleSimulator:
+                    gravity=None, coarse_cell=None, **network) -> ParticleSimulator:
     """A ParticleSimulator with a narrow network (fast), random weights."""
     torch.manual_seed(seed)
     classes = classes or ["background", *({"fluid": "fluid", "rigid": "cube", "granular": "granular"}[m]
@@ -21,7 +21,7 @@ def small_simulator(materials=("fluid",), classes=None, n_history=3, radius=0.1,
     return ParticleSimulator(classes=classes, materials=list(materials), n_history=n_history, radius=radius,
                              max_neighbours=16, network={**NETWORK, **network}, vel_scale=0.01, acc_scale=0.01, bounds=bounds,
                              shape_pose=shape_pose, bounds_gradient=bounds_gradient, integrator=integrator,
-                             gravity=gravity)
+                             gravity=gravity, coarse_cell=coarse_cell)
 
 
 @pytest.fixture

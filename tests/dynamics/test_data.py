@@ -8,6 +8,7 @@ import torch
 from omegaconf import open_dict
 
 from intphys.dynamics import stage
+from intphys.dynamics.physics import ParticleSimulator
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import CorruptEpisodeError
 from intphys.shared.points_io import read_point_clouds, write_point_clouds
@@ -335,3 +336,14 @@ def test_turned_windows_turn_every_part_of_a_sample_by_one_angle(toy_dataset):
     np.testing.assert_array_equal(val_a[0]["pos"].numpy(), val_b[0]["pos"].numpy())
     assert not val_b.rotate_z
 
+
+
+def test_the_simulator_takes_its_cell_level_from_the_config(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_pour", "dynamics.network.coarse_steps=2",
+                               "dynamics.graph.coarse_cell_scale=3.0"])
+    index, _ = datamodule(cfg, points)
+    sim = stage.build_simulator(cfg, index, vel_scale=1.0)
+    assert sim.network.coarse_steps == 2
+    assert sim.coarse_cell == pytest.approx(3.0 * stage.radius_m(cfg))
+    assert sim.config["coarse_cell"] == pytest.approx(sim.coarse_cell)
+    assert ParticleSimulator.from_config(sim.config).network.coarse_steps == 2    # a checkpoint rebuilds it

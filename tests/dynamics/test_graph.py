@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from intphys.dynamics.graph import build_graph, connected_components, radius_neighbours, squared_distances
+from intphys.dynamics.graph import build_coarse_graph, build_graph, connected_components, radius_neighbours, squared_distances
 from intphys.shared.pointsets import voxel_subsample
 
 
@@ -139,3 +139,35 @@ def test_voxel_subsample_is_deterministic_and_shift_invariant():
     np.testing.assert_array_equal(voxel_subsample(pts + np.array([0.3, -7.1, 2.0]), 0.25), idx)
     cells = np.floor((pts[idx] - pts.min(0)) / 0.25)
     assert len(np.unique(cells, axis=0)) == len(idx)
+
+
+
+def test_coarse_graph_pools_points_into_cells_at_their_centroids_and_links_neighbouring_cells():
+    """Hand-placed, cell 0.1 m, reach 0.2 m: sample 0 has cells (0,0,0) (two points),
+    (1,0,0) and (4,0,0) (one each), sample 1 one cell 0.04 m from sample 0's second. Only
+    sample 0's first two cells (centroids 0.131 m apart) are linked: the third is 0.27 m
+    from the second, and cells of different samples never are."""
+    pos = torch.tensor([[0.01, 0.01, 0.01], [0.03, 0.01, 0.01], [0.15, 0.02, 0.0], [0.42, 0.0, 0.0],
+                        [0.11, 0.01, 0.01]])
+    batch = torch.tensor([0, 0, 0, 0, 1])
+    cg = build_coarse_graph(pos, batch, 2, cell=0.1, reach=0.2)
+    assert cg.n_clusters == 4 and cg.batch.tolist() == [0, 0, 0, 1]
+    assert cg.cluster.tolist() == [0, 0, 1, 2, 3]
+    torch.testing.assert_close(cg.centre[0], (pos[0] + pos[1]) / 2)
+    torch.testing.assert_close(cg.centre[1:], pos[[2, 3, 4]])
+    assert list(zip(cg.recv.tolist(), cg.send.tolist())) == [(0, 1), (1, 0)]
+    rel = (cg.centre[0] - cg.centre[1]) / 0.1
+    torch.testing.assert_close(cg.edge_features()[0], torch.cat([rel, rel.norm()[None]]))
+
+
+def test_coarse_graph_cells_follow_a_shifted_scene_and_handle_no_points():
+    g = torch.Generator().manual_seed(3)
+    pos = torch.rand(60, 3, generator=g) * 0.3
+    batch = (torch.arange(60) >= 35).long()
+    cg = build_coarse_graph(pos, batch, 2, cell=0.07, reach=0.14)
+    moved = build_coarse_graph(pos + torch.tensor([0.513, -1.27, 0.031]), batch, 2, cell=0.07, reach=0.14)
+    assert torch.equal(cg.cluster, moved.cluster) and torch.equal(cg.recv, moved.recv)
+    assert torch.equal(cg.send, moved.send) and 1 < cg.n_clusters < 60
+    assert (cg.batch[cg.recv] == cg.batch[cg.send]).all() and bool((cg.recv != cg.send).all())
+    empty = build_coarse_graph(pos[:0], batch[:0], 2, cell=0.07, reach=0.14)
+    assert empty.n_clusters == 0 and empty.edge_features().shape == (0, 4)

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from intphys.dynamics import kernels
+from intphys.dynamics.graph import CoarseGraph
 from intphys.dynamics.kernels import EdgeSegments, bucket_rows, pad_rows
 from intphys.dynamics.network import EncodePropagateDecode
 
@@ -244,6 +245,77 @@ def test_global_context_off_keeps_the_parameters_of_older_checkpoints():
     on = EncodePropagateDecode(7, 5, 3, hidden=16, global_context=True)
     assert on.node_propagator.linear.in_features == 4 * 16
 
+
+
+def chain_cells(n_out=10):
+    """The decoded nodes 0..n_out-1 of ``two_graph_batch`` pooled in a chain of cells: graph
+    0's nodes 0-4 in cells 0 (nodes 0, 1), 1 (2, 3), 2 (4), linked 0-1 and 1-2; graph 1's
+    nodes 5-9 in cells 3 (5-7) and 4 (8, 9), linked both ways."""
+    cluster = torch.tensor([0, 0, 1, 1, 2, 3, 3, 3, 4, 4])[:n_out]
+    centre = torch.tensor([[0.0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.0, 0, 0], [0.0, 0.1, 0]])
+    return CoarseGraph(cluster=cluster, centre=centre, batch=torch.tensor([0, 0, 0, 1, 1]),
+                       recv=torch.tensor([0, 1, 1, 2, 3, 4]), send=torch.tensor([1, 0, 2, 1, 4, 3]), cell=0.1)
+
+
+@pytest.mark.parametrize("grad", [True, False], ids=["training", "inference"])
+@pytest.mark.parametrize("context", [False, True], ids=["cells", "cells_and_context"])
+def test_cell_level_computes_its_equations(grad, context):
+    """u_c = mean of the decoded h in c, K residual steps u_c = P_cv([u_c, sum m_ce]) + u_c
+    with m_ce = P_ce([Q_ce(x_ce), u_recv, u_send]); decoded node v's update gets u_{c(v)}."""
+    torch.manual_seed(0)
+    net = EncodePropagateDecode(7, 5, 3, hidden=16, steps=3, global_context=context, coarse_steps=2)
+    x_v, x_e, r, s, batch = two_graph_batch()
+    cg = chain_cells()
+    with torch.no_grad():
+        z_v, z_e, z_ce = net.node_encoder(x_v), net.edge_encoder(x_e), net.coarse_edge_encoder(cg.edge_features())
+        h = z_v
+        for _ in range(net.steps):
+            m = propagate(net.edge_propagator, z_e, h[r], h[s])
+            agg = torch.zeros_like(h).index_add(0, r, m)
+            u = torch.stack([h[:10][cg.cluster == c].mean(0) for c in range(5)])
+            for _ in range(2):
+                mc = propagate(net.coarse_edge_propagator, z_ce, u[cg.recv], u[cg.send])
+                u = propagate(net.coarse_node_propagator, u, torch.zeros_like(u).index_add(0, cg.recv, mc)) + u
+            cell_of_node = torch.cat([u[cg.cluster], torch.zeros(10, 16)])   # context-only nodes: no cell
+            parts = [z_v, h, agg]
+            if context:
+                g = torch.stack([propagate(net.context_propagator, h[:10][batch[:10] == b].mean(0),
+                                           h[10:][batch[10:] == b].mean(0)) for b in range(2)])
+                parts.append(g[batch])
+            update = net.node_propagator.linear(torch.cat(parts + [cell_of_node], dim=1))
+            # A context-only node gets no cell term at all (not even P_v's block applied to 0).
+            h = torch.relu(update) + h
+        ref = net.decoder(h[:10])
+    with torch.set_grad_enabled(grad):
+        out = net(x_v, x_e, r, s, n_out=10, batch=batch, n_graphs=2, coarse=cg)
+    torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
+    assert not net.runs_inference_kernels
+
+
+def test_cell_level_carries_a_message_along_linked_cells_only():
+    """No fine edges, one step: node 0 (cell 0) feels the nodes of the cells within K cell
+    hops of cell 0 and nothing beyond, nor the context-only nodes, nor the other graph."""
+    x_v, x_e, _, _, batch = two_graph_batch()
+    empty = torch.zeros(0, dtype=torch.long)
+    for k, reached in ((1, [0, 1, 2, 3]), (2, [0, 1, 2, 3, 4])):
+        torch.manual_seed(1)
+        net = EncodePropagateDecode(7, 5, 3, hidden=16, steps=1, coarse_steps=k)
+        x = x_v.clone().requires_grad_(True)
+        out = net(x, x_e[:0], empty, empty, n_out=10, coarse=chain_cells())
+        (grad,) = torch.autograd.grad(out[0].sum(), x)
+        touched = (grad.abs().sum(1) > 0).nonzero().squeeze(1).tolist()
+        assert touched == reached, k
+    with pytest.raises(ValueError, match="coarse"):
+        net(x_v, x_e[:0], empty, empty, n_out=10)
+    with pytest.raises(ValueError, match="coarse_steps=-1"):
+        EncodePropagateDecode(7, 5, 3, coarse_steps=-1)
+
+
+def test_cell_level_off_keeps_the_parameters_of_older_checkpoints():
+    names = set(EncodePropagateDecode(7, 5, 3, hidden=16).state_dict())
+    assert not any("coarse" in n for n in names)
+    on = EncodePropagateDecode(7, 5, 3, hidden=16, global_context=True, coarse_steps=1)
+    assert on.node_propagator.linear.in_features == 5 * 16
 
 def test_zero_init_output_starts_at_zero_and_still_learns():
     """``zero_init_output``: the untrained network outputs 0 for every node, whatever the

@@ -24,7 +24,8 @@ def scene(n=40, m=25, T=8, seed=0):
     return pts, torch.ones(n, dtype=torch.long), plate[None] + move
 
 
-@pytest.mark.parametrize("network", [{}, {"global_context": True}], ids=["local", "global_context"])
+@pytest.mark.parametrize("network", [{}, {"global_context": True}, {"coarse_steps": 2, "coarse_cell": 0.07}],
+                         ids=["local", "global_context", "cells"])
 def test_translation_equivariance(network):
     sim = small_simulator(bounds=WIDE, **network).eval()
     pts, cls, shapes = scene()
@@ -35,7 +36,8 @@ def test_translation_equivariance(network):
     assert (pred - pts).abs().max() > 1e-4   # the test is not vacuous: points do move
 
 
-@pytest.mark.parametrize("network", [{}, {"global_context": True}], ids=["local", "global_context"])
+@pytest.mark.parametrize("network", [{}, {"global_context": True}, {"coarse_steps": 2, "coarse_cell": 0.07}],
+                         ids=["local", "global_context", "cells"])
 def test_permutation_invariance(network):
     sim = small_simulator(bounds=WIDE, **network).eval()
     pts, cls, shapes = scene()
@@ -82,7 +84,28 @@ def test_global_context_couples_the_points_of_a_sample_and_never_two_samples():
         torch.testing.assert_close(other, crowd, rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("network", [{}, {"global_context": True}], ids=["local", "global_context"])
+
+def test_cell_level_reaches_matter_beyond_the_radius_through_linked_cells_only():
+    """Two points 0.3 m apart (radius 0.1 m: no edge; cells 0.2 m, linked within 0.4 m):
+    with the cell level the first point's step depends on the second's velocity, without it
+    not; 1 m apart the cells are not linked and it never does."""
+    def first_point_step(sim, gap, speed):
+        pos = torch.tensor([[0.0, 0.0, 0.5], [gap, 0.0, 0.5]])
+        hist = torch.zeros(2, 3, 3)
+        hist[1, :, 0] = speed
+        state = sim.init_state(pos, torch.zeros(2, dtype=torch.long), torch.zeros(2, dtype=torch.long), hist)
+        no_shapes = torch.zeros(4, 0, 3)
+        with torch.no_grad():
+            return sim.step(state, no_shapes, torch.zeros(0, dtype=torch.long), 1).pos[0]
+    for steps in (0, 2):
+        sim = small_simulator(bounds=WIDE, coarse_steps=steps).eval()
+        near = first_point_step(sim, 0.3, 0.0) - first_point_step(sim, 0.3, 0.02)
+        far = first_point_step(sim, 1.0, 0.0) - first_point_step(sim, 1.0, 0.02)
+        assert (near.abs().max() > 1e-6) == (steps > 0), steps
+        assert far.abs().max() == 0, steps
+
+@pytest.mark.parametrize("network", [{}, {"global_context": True}, {"coarse_steps": 2, "coarse_cell": 0.07}],
+                         ids=["local", "global_context", "cells"])
 def test_gradients_reach_every_parameter_through_a_rollout(network):
     sim = small_simulator(bounds=WIDE, **network)
     pts, _, shapes = scene(T=6)
