@@ -10,8 +10,11 @@ baseline:
 dynamics:
   # A per-sample latent in every node update (network.py), where the scene asks for it
   # (scenario.gt_particles.global_context; GranularPush, whose pile slides as a whole).
+  # And a level of occupied cells (network.py) where the scene asks for it
+  # (scenario.gt_particles.coarse_steps; GranularPush, whose push travels through the pile).
   network:
     global_context: ${oc.select:scenario.gt_particles.global_context,false}
+    coarse_steps: ${oc.select:scenario.gt_particles.coarse_steps,0}
   module:
     observed_history: true
     # 1 mm per model step: a tenth of the median particle speed (1 cm/frame) at 30 frames/s.
@@ -22,6 +25,7 @@ dynamics:
   # model learned from inferred clouds; on particles it is not measured: the radius.
   graph:
     shape_radius_scale: 1.0
+    coarse_cell_scale: ${oc.select:scenario.gt_particles.coarse_cell_scale,2.0}
   # So was the scene's gradient through the bounds' clamp (scenario.bounds_gradient).
   bounds_gradient: none
   checkpoint_metric: val/late_chamfer

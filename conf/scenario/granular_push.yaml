@@ -51,10 +51,19 @@ settle_frames: 20
 # epochs), the test push-displacement error 0.052 -> 0.010 m (docs/dynamics.md, "A context
 # latent"). The learned model keeps it off: there it did not help (validation 0.0199 ->
 # 0.0225).
+#
+# And a level of occupied 4.2 cm cells (2 delta) with 2 message-passing steps per
+# propagation step (dynamics.network.coarse_steps): the latent moves every grain alike,
+# the cells carry a push only as far as the pile reaches. Validation late Chamfer 0.72x ->
+# 0.64x copy-last's (last 10 epochs, seed 0; the best of five cell levels, docs/dynamics.md,
+# "A level of cells"); test 0.82x -> 0.74x, extrapolate 0.73x -> 0.67x. Cells without the
+# latent: 0.79x. The learned model keeps both off (cells: validation 0.72x -> 0.87x, seed 2).
 gt_particles:
   burn_in: true
   horizon: 3
   global_context: true
+  coarse_steps: 2
+  coarse_cell_scale: 2.0
 settings:
   env1: {split: interpolate, grains: 2197}
   env2: {split: interpolate, grains: 4032}

@@ -196,3 +196,15 @@ def test_read_out_keys_added_later_keep_the_clouds_cached_before_them(make_cfg, 
         del without.perception.readout[key]
     assert points_key(base) == points_key(without)
     assert points_key(make_cfg([f"perception.readout.{key}={other}"])) != points_key(base)
+
+
+def test_only_granular_push_gives_its_oracle_the_cell_level(make_cfg):
+    """GranularPush's ground-truth-particle baseline: the context latent and 2 steps on
+    cells of 2 delta (scenario.gt_particles); every other scene and method: no cell level."""
+    oracle = make_cfg(["scenario=granular_push", "baseline=gt_particles"])
+    assert oracle.dynamics.network.coarse_steps == 2 and oracle.dynamics.graph.coarse_cell_scale == 2.0
+    assert oracle.dynamics.network.global_context is True
+    for overrides in (["scenario=granular_push"], ["scenario=fluid_pour", "baseline=gt_particles"],
+                      ["scenario=fluid_cube_shake", "baseline=gt_particles"]):
+        cfg = make_cfg(overrides)
+        assert cfg.dynamics.network.coarse_steps == 0, overrides

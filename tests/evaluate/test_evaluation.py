@@ -59,8 +59,9 @@ def test_bf16_rollouts_auto_follows_the_cpu(setting, native, on):
     assert {"learned", "copy_last"} <= set(active_methods(ev, native))
 
 
-@pytest.mark.parametrize("network, bf16", [({}, True), ({"global_context": True}, False), ({"layer_norm": True}, False)],
-                         ids=["kernels", "global_context", "layer_norm"])
+@pytest.mark.parametrize("network, bf16", [({}, True), ({"global_context": True}, False), ({"layer_norm": True}, False),
+                                           ({"coarse_steps": 1}, False)],
+                         ids=["kernels", "global_context", "layer_norm", "cells"])
 def test_no_bf16_row_for_a_model_whose_rollouts_run_float32_only(network, bf16):
     from intphys.dynamics.network import EncodePropagateDecode
 
