@@ -13,15 +13,15 @@ passing). Two edge kinds:
   point sees the floor it lands on within one step).
 
 Each receiver keeps at most ``max_neighbours`` senders per kind (the nearest ones), so
-memory is bounded however dense a cloud gets.
+memory is bounded however dense a cloud gets. Everything is vectorised over points;
+the only Python loops run over samples of a batch and over row chunks of large sets.
 
 ``build_coarse_graph`` adds a second, coarser level: the free points of a sample are
 pooled into cubic cells (a voxel grid anchored at the sample's lowest free point, so
 shifting a scene shifts its cells), each occupied cell is one coarse node at its points'
 centroid, and coarse nodes within reach of each other are linked. Edges exist only
 between occupied cells: a message on this level travels through the matter, one cell
-per step, not through empty space. Everything is vectorised over points;
-the only Python loops run over samples of a batch and over row chunks of large sets.
+per step, not through empty space.
 """
 
 from __future__ import annotations

@@ -204,7 +204,6 @@ class EncodePropagateDecode(nn.Module):
         P_g = self.context_propagator
         return torch.relu(P_g.part(0, means[0]) + P_g.part(1, means[1]) + P_g.linear.bias)
 
-
     def _cells(self, h_out: torch.Tensor, coarse: CoarseGraph, edge_term: torch.Tensor) -> torch.Tensor:
         """Cell states u (C, H) from the decoded nodes' states h_out (n_out, H): pooled,
         then ``coarse_steps`` residual message-passing steps between cells."""
