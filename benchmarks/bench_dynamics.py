@@ -19,7 +19,10 @@ on, glibc told to keep freed memory: "step"); the same with bfloat16 matrix prod
 ("bf16"); the network's readable reference forward instead of its inference kernels
 ("reference": the autograd path training runs, ``intphys/dynamics/network.py``, against
 ``intphys/dynamics/kernels.py``; ratio to "step" in brackets); encoders ending linear so
-W_e folds into Q_e ("linear_end", another architecture), also with bfloat16 products; and, for "step" and "bf16", the per-step time of the very first
+W_e folds into Q_e ("linear_end", another architecture), also with bfloat16 products; the
+per-sample context latent ("context") and the latent with 2 steps on a level of 2-delta
+cells ("context_cells", GranularPush's oracle recipe), both of which run the reference
+forward; and, for "step" and "bf16", the per-step time of the very first
 rollout of the process (oneDNN compiles its kernels for each new row count then). With
 ``--compile``, "step" with ``torch.compile(network, dynamic=True)`` ("compiled"). Timings
 are inference (no gradient). Shared machines: the load average is printed with the table.
@@ -57,9 +60,11 @@ TARGET_NEIGHBOURS = 25
 VARIANTS = {            # name: network arguments
     "default": {},
     "linear_end": {"encoder_final_relu": False},     # encoders end linear: W_e folds into Q_e
+    "context": {"global_context": True},              # the per-sample latent (reference forward)
+    "context_cells": {"global_context": True, "coarse_steps": 2},   # + the cell level: GranularPush's oracle
 }
 BF16_TWINS = {"default": "bf16", "linear_end": "linear_end_bf16"}
-COLUMNS = ["bf16", "reference", "linear_end", "linear_end_bf16"]
+COLUMNS = ["bf16", "reference", "linear_end", "linear_end_bf16", "context", "context_cells"]
 
 
 ROLLOUT_STEPS = 10      # steps per timed rollout: the graph changes from step to step
