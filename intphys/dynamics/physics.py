@@ -310,11 +310,12 @@ class ParticleSimulator(nn.Module):
         x_v = self.node_features(torch.cat([state.hist, shape_hist]), types, pos_all)
         x_e = self.edge_features(pos_all, types, graph.recv, send)
         node_batch = torch.cat([state.batch, shape_batch[used]])
-        coarse = None
-        if self.network.coarse_steps:
-            coarse = build_coarse_graph(state.pos, state.batch, n_samples, self.coarse_cell, 2.0 * self.coarse_cell)
-        out = self.network(x_v, x_e, graph.recv, send, n_out=N, batch=node_batch, n_graphs=n_samples,
-                           coarse=coarse)
+        cells = {}
+        # getattr: a network without a cell level (benchmarks/pyg_peer.py) keeps the plain call.
+        if getattr(self.network, "coarse_steps", 0):
+            cells["coarse"] = build_coarse_graph(state.pos, state.batch, n_samples, self.coarse_cell,
+                                                 2.0 * self.coarse_cell)
+        out = self.network(x_v, x_e, graph.recv, send, n_out=N, batch=node_batch, n_graphs=n_samples, **cells)
         if self.integrator == "first_order":
             disp = out.clamp(-self.feature_clip, self.feature_clip) * self.vel_scale
         else:
