@@ -141,7 +141,6 @@ def test_voxel_subsample_is_deterministic_and_shift_invariant():
     assert len(np.unique(cells, axis=0)) == len(idx)
 
 
-
 def test_coarse_graph_pools_points_into_cells_at_their_centroids_and_links_neighbouring_cells():
     """Hand-placed, cell 0.1 m, reach 0.2 m: sample 0 has cells (0,0,0) (two points),
     (1,0,0) and (4,0,0) (one each), sample 1 one cell 0.04 m from sample 0's second. Only

@@ -276,14 +276,13 @@ def test_cell_level_computes_its_equations(grad, context):
             for _ in range(2):
                 mc = propagate(net.coarse_edge_propagator, z_ce, u[cg.recv], u[cg.send])
                 u = propagate(net.coarse_node_propagator, u, torch.zeros_like(u).index_add(0, cg.recv, mc)) + u
-            cell_of_node = torch.cat([u[cg.cluster], torch.zeros(10, 16)])   # context-only nodes: no cell
+            cell_of_node = torch.cat([u[cg.cluster], torch.zeros(10, 16)])   # context-only nodes: no cell term
             parts = [z_v, h, agg]
             if context:
                 g = torch.stack([propagate(net.context_propagator, h[:10][batch[:10] == b].mean(0),
                                            h[10:][batch[10:] == b].mean(0)) for b in range(2)])
                 parts.append(g[batch])
             update = net.node_propagator.linear(torch.cat(parts + [cell_of_node], dim=1))
-            # A context-only node gets no cell term at all (not even P_v's block applied to 0).
             h = torch.relu(update) + h
         ref = net.decoder(h[:10])
     with torch.set_grad_enabled(grad):
