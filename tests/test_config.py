@@ -67,6 +67,7 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.bounds_gradient", "soft", "dynamics.bounds_gradient='soft'"),
     ("dynamics.acceleration_unit", "metric", "dynamics.acceleration_unit='metric'"),
     ("dynamics.data.rotate_z", "yes", "dynamics.data.rotate_z='yes'"),
+    ("dynamics.data.train_episodes", 0, "dynamics.data.train_episodes=0"),
     ("dynamics.integrator", "euler", "dynamics.integrator='euler'"),
     ("dynamics.network.global_context", "yes", "dynamics.network.global_context='yes'"),
     ("dynamics.network.zero_init_output", 1, "dynamics.network.zero_init_output=1"),

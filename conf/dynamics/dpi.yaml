@@ -75,6 +75,7 @@ data:
   burn_in: false              # start every window at frame 0, warm up to t0 without loss
   observed_windows: false     # with burn_in (particles): also every window from the simulator's state at t0
   rotate_z: false             # turn each training window by a random angle about the vertical (data.py)
+  train_episodes: null        # train on this many training episodes, round-robin over settings (null: all)
   batch_size: 4
   max_particles: null         # cap for source=particles
   num_workers: 0

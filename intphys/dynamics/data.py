@@ -40,6 +40,12 @@ rotation symmetry of its own, sees every push direction instead of the ten the t
 episodes hold. On GranularPush's oracle it changed nothing (docs/dynamics.md, "Where the
 late error comes from"), so it is off by default.
 
+``train_episodes`` (N) trains on N of the training split's episodes only, for learning
+curves against the amount of data: the first N in the order ``stratified_subset`` gives
+(round-robin over the settings, lowest trajectory index first), so a smaller N's episodes
+are part of every larger N's, and every setting is represented as evenly as N allows.
+Validation and test splits stay whole.
+
 Batches are *packed*: point tensors of the B samples are concatenated with a ``batch``
 vector (sample index per point), no padding. ``source="particles"`` serves the
 simulator's particles instead (a fixed subset per episode, with correspondence) for the
@@ -377,6 +383,18 @@ def acceleration_rms(episodes: Sequence[EpisodeClouds], floor: float) -> float:
     return max(float(np.sqrt(sq / n)) if n else 0.0, floor)
 
 
+def stratified_subset(names: Sequence[str], n: int) -> list[str]:
+    """The first ``n`` of ``names`` (episode names ``<setting>_<index>``) taken round-robin
+    over the settings in sorted order, each setting's episodes by ascending name; the
+    subsets are nested (``stratified_subset(names, n)`` starts every larger one)."""
+    groups: dict[str, list[str]] = {}
+    for name in sorted(names):
+        groups.setdefault(name.rsplit("_", 1)[0], []).append(name)
+    order = [group[i] for i in range(max(map(len, groups.values()), default=0))
+             for group in groups.values() if i < len(group)]
+    return order[:n]
+
+
 class PointCloudDataModule(L.LightningDataModule):
     """Serves rollout windows of the train / val / test splits.
 
@@ -395,6 +413,8 @@ class PointCloudDataModule(L.LightningDataModule):
         (episodes keep frames 0, s, 2s, ...; horizons count model steps). rotate_z: turn
         every training window by a random angle about the vertical through the centre of
         the scene's bounds (module docstring); validation and test windows stay as stored.
+        train_episodes: train on this many of the training episodes (``stratified_subset``;
+        None: all of them).
     When the dataset has no validation episodes the training episodes validate (logged).
     """
 
@@ -403,7 +423,7 @@ class PointCloudDataModule(L.LightningDataModule):
                  shape_spacing: float, source: str = "inferred", val_horizon: int | None = None,
                  start_stride: int = 1, max_particles: int | None = None, num_workers: int = 0, seed: int = 0,
                  burn_in: bool = False, frame_stride: int = 1, observed_windows: bool = False,
-                 rotate_z: bool = False):
+                 rotate_z: bool = False, train_episodes: int | None = None):
         super().__init__()
         if source not in SOURCES:
             raise ValueError(f"source={source!r}; allowed: {' | '.join(SOURCES)}")
@@ -421,13 +441,17 @@ class PointCloudDataModule(L.LightningDataModule):
         self.burn_in, self.frame_stride = bool(burn_in), int(frame_stride)
         self.observed_windows = bool(observed_windows)
         self.rotate_z = bool(rotate_z)
+        self.train_episodes = None if train_episodes is None else int(train_episodes)
         self._cache: dict[str, list[EpisodeClouds]] = {}
 
     def episodes(self, split: str) -> list[EpisodeClouds]:
         """The split's episodes, loaded once."""
         if split not in self._cache:
             out = []
-            for path in self.index.episode_paths(split):
+            paths = self.index.episode_paths(split)
+            if split == "train" and self.train_episodes is not None:
+                paths = self._train_subset(paths)
+            for path in paths:
                 pts = self.points_dir / f"{path.stem}.h5" if self.points_dir else None
                 if pts is not None and not pts.exists():
                     raise CorruptEpisodeError(f"inferred point clouds missing for episode {path.stem}: {pts}")
@@ -436,6 +460,17 @@ class PointCloudDataModule(L.LightningDataModule):
                                                self.seed, self.frame_stride))
             self._cache[split] = out
         return self._cache[split]
+
+    def _train_subset(self, paths: list[Path]) -> list[Path]:
+        """``train_episodes`` of the training split's ``paths``; an error naming the key when
+        the split holds fewer."""
+        n = self.train_episodes
+        if n < 1 or n > len(paths):
+            raise ValueError(f"dynamics.data.train_episodes={n}; allowed: 1 .. {len(paths)} (the training "
+                             f"episodes of {self.index.root}) or null (all)")
+        chosen = set(stratified_subset([p.stem for p in paths], n))
+        log.info("training on %d of %d training episodes: %s", n, len(paths), ", ".join(sorted(chosen)))
+        return [p for p in paths if p.stem in chosen]
 
     def val_episodes(self) -> list[EpisodeClouds]:
         val = self.episodes("val")

@@ -322,6 +322,8 @@ def validate_dynamics(d: DictConfig) -> None:
     for key in ("batch_size", "start_stride"):
         _positive_int(d.data, key)
     _optional_positive_int(d.data, "max_particles")
+    if "train_episodes" in d.data:
+        _optional_positive_int(d.data, "train_episodes")
     _positive_int(d.data, "num_workers", minimum=0)
     _optimizer(d.optimizer)
     _scheduler(d.get("scheduler"))

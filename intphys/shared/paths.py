@@ -121,7 +121,8 @@ KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None,
                              "loss.thin_targets": None, "graph.shape_radius_scale": 1.0,
                              "data.observed_windows": False, "acceleration_unit": "gravity",
                              "data.rotate_z": False, "integrator": "second_order",
-                             "network.coarse_steps": 0, "graph.coarse_cell_scale": 2.0}
+                             "network.coarse_steps": 0, "graph.coarse_cell_scale": 2.0,
+                             "data.train_episodes": None}
 # Keys that set how fast a model trains, not which model: in no key.
 KEYS_NOT_HASHED = ("num_threads",)
 

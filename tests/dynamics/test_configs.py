@@ -118,7 +118,8 @@ def test_late_keys_are_hashed_only_when_set_and_checkpoint_metric_needs_particle
     assert stage.dynamics_key(mixed, "p") != stage.dynamics_key(
         make_cfg(["scenario=granular_push", "baseline=gt_particles"]), "p")
     for path, setting in (("data.rotate_z", "true"), ("integrator", "first_order"),
-                          ("network.coarse_steps", "2"), ("graph.coarse_cell_scale", "3.0")):
+                          ("network.coarse_steps", "2"), ("graph.coarse_cell_scale", "3.0"),
+                          ("data.train_episodes", "10")):
         assert_neutral_until_set(make_cfg, base, without, path, setting)
     with open_dict(without):
         del without.dynamics.loss["thin_targets"]

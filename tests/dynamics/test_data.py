@@ -347,3 +347,28 @@ def test_the_simulator_takes_its_cell_level_from_the_config(toy_dataset):
     assert sim.coarse_cell == pytest.approx(3.0 * stage.radius_m(cfg))
     assert sim.config["coarse_cell"] == pytest.approx(sim.coarse_cell)
     assert ParticleSimulator.from_config(sim.config).network.coarse_steps == 2    # a checkpoint rebuilds it
+
+
+def test_stratified_subsets_take_settings_in_turn_and_nest():
+    from intphys.dynamics.data import stratified_subset
+
+    names = ["env2_0001", "env1_0003", "env1_0000", "env2_0000", "env3_0002", "env1_0001"]
+    assert stratified_subset(names, 6) == ["env1_0000", "env2_0000", "env3_0002",
+                                           "env1_0001", "env2_0001", "env1_0003"]
+    assert stratified_subset(names, 2) == ["env1_0000", "env2_0000"]
+    for n in range(1, 6):
+        assert stratified_subset(names, n) == stratified_subset(names, n + 1)[:n]
+    assert stratified_subset([], 3) == []
+
+
+def test_train_episodes_caps_the_training_split_only(toy_dataset):
+    cfg, points = toy_dataset(["scenario=fluid_cube_shake", "dynamics.data.train_episodes=2"], T=12)
+    index, dm = datamodule(cfg, points)
+    assert len(index.episode_names("train")) == 4
+    assert [e.name for e in dm.episodes("train")] == ["train_0000", "train_0001"]
+    assert len(dm.train_dataloader().dataset) == 2 * (12 - cfg.dynamics.data.horizon)
+    assert len(dm.episodes("val")) == len(index.episode_names("val"))
+    assert len(dm.episodes("test")) == len(index.episode_names("test"))
+    for n in (0, 5):
+        with pytest.raises(ValueError, match=rf"dynamics.data.train_episodes={n}; allowed: 1 \.\. 4"):
+            datamodule(cfg, points, train_episodes=n)
