@@ -53,6 +53,8 @@ def test_unknown_scenario_names_the_available_options():
     ("dynamics.loss.d_min_factor", 0.0, "dynamics.loss.d_min_factor=0.0"),
     ("scale.fps_ratio_factor", 0.0, "scale.fps_ratio_factor=0.0"),
     ("scenario.fps_ratio_factor", 4.0, "scenario.fps_ratio_factor=4.0"),
+    ("scenario.trajectories_per_setting", 10, "scenario.trajectories_per_setting=10"),
+    ("scenario.trajectories_per_setting", {"small": 0}, "scenario.trajectories_per_setting.small=0"),
     ("dynamics.frame_stride", 0, "dynamics.frame_stride=0"),
     ("dynamics.graph.max_neighbours", 0, "dynamics.graph.max_neighbours=0"),
     ("dynamics.graph.delta_scale", -1.0, "dynamics.graph.delta_scale=-1.0"),

@@ -3,7 +3,7 @@
 # 6 views, Table 2's particle counts. Meant for a GPU.
 scale:
   name: paper
-  trajectories_per_setting: 100
+  trajectories_per_setting: ${oc.select:scenario.trajectories_per_setting.paper,100}   # a scene may set its own
   frames: 300
   views: 6
   resolution: 128

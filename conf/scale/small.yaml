@@ -13,7 +13,7 @@ defaults:
 # The default run on a laptop CPU: minutes. Particle counts x 1/8 (particle size x 2).
 scale:
   name: small
-  trajectories_per_setting: 4
+  trajectories_per_setting: ${oc.select:scenario.trajectories_per_setting.small,4}   # a scene may set its own
   frames: 48
   views: 6
   resolution: 64

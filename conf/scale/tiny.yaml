@@ -2,7 +2,7 @@
 # Tests: seconds per stage. Particle counts x 1/27 (particle size x 3, same volume).
 scale:
   name: tiny
-  trajectories_per_setting: 2
+  trajectories_per_setting: ${oc.select:scenario.trajectories_per_setting.tiny,2}   # a scene may set its own
   frames: 12
   views: 6
   resolution: 32

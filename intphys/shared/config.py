@@ -485,6 +485,11 @@ def validate_scenario(sc: DictConfig) -> None:
              "null, or a mapping from scale names to factors ({small: 4.0})")
     for name in own or {}:
         _positive_float(own, name)
+    own = sc.get("trajectories_per_setting")
+    _require(own is None or isinstance(own, DictConfig), "scenario.trajectories_per_setting", own,
+             "null, or a mapping from scale names to trajectory counts ({small: 10})")
+    for name in own or {}:
+        _positive_int(own, name)
     _positive_int(sc.grid, "resolution", minimum=2)
     _positive_float(sc.grid, "extent")
     _one_of(sc.grid, "extent_unit", EXTENT_UNITS)

@@ -37,6 +37,9 @@ class MissingStageOutput(FileNotFoundError):
 MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities", "dynamics_epochs", "scene",
                             "gt_particles", "fps_ratio_factor", "see_through_glass", "shape_radius_scale",
                             "bounds_gradient")
+# Scenario entries that reach the data through ``scale`` (a scene's own value for a scale,
+# read by the scale's yaml): they enter the key there, as the value the run uses.
+SCALE_SCENARIO_KEYS = ("trajectories_per_setting",)
 # ``generate`` entries that say how to run the generation, not what it makes.
 GENERATE_RUN_ONLY_KEYS = ("workers",)
 
@@ -44,7 +47,7 @@ GENERATE_RUN_ONLY_KEYS = ("workers",)
 def generation_key(cfg: DictConfig) -> str:
     """Key of everything that determines the generated data (not model settings)."""
     s = cfg.scale
-    scene = {k: v for k, v in cfg.scenario.items() if k not in MODEL_ONLY_SCENARIO_KEYS}
+    scene = {k: v for k, v in cfg.scenario.items() if k not in MODEL_ONLY_SCENARIO_KEYS + SCALE_SCENARIO_KEYS}
     gen_scale = {k: s[k] for k in ("trajectories_per_setting", "frames", "views", "resolution",
                                     "particle_count_factor", "substep_factor", "shape_points")}
     generate = {k: v for k, v in OmegaConf.to_container(cfg.generate, resolve=True).items()

@@ -27,3 +27,16 @@ def test_model_only_scenario_entries_do_not_change_the_dataset(make_cfg):
     with open_dict(cfg):
         cfg.scenario.settle_frames = 7               # the data does depend on this one
     assert generation_key(cfg) != key
+
+
+def test_a_scenes_own_trajectory_count_is_its_scales(make_cfg):
+    """``scenario.trajectories_per_setting.<scale>`` replaces the scale's count for that
+    scale only, and makes the same dataset as setting the scale's count by hand."""
+    own = make_cfg(["scenario=fluid_pour", "scale=small", "+scenario.trajectories_per_setting={small: 7}"])
+    assert own.scale.trajectories_per_setting == 7
+    assert generation_key(own) == generation_key(
+        make_cfg(["scenario=fluid_pour", "scale=small", "scale.trajectories_per_setting=7"]))
+    assert generation_key(own) != generation_key(make_cfg(["scenario=fluid_pour", "scale=small"]))
+    tiny = make_cfg(["scenario=fluid_pour", "scale=tiny", "+scenario.trajectories_per_setting={small: 7}"])
+    assert tiny.scale.trajectories_per_setting == 2
+    assert generation_key(tiny) == generation_key(make_cfg(["scenario=fluid_pour", "scale=tiny"]))
