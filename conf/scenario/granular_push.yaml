@@ -64,6 +64,14 @@ gt_particles:
   global_context: true
   coarse_steps: 2
   coarse_cell_scale: 2.0
+# Trajectories per setting at each scale (replaces scale.trajectories_per_setting there).
+# At small scale the scale's 4 left 10 training episodes, and the oracle's validation score
+# stopped improving after 600 of its 840 steps whatever its network. With 10 (27 training,
+# 5 validation, 8 test, 10 extrapolate episodes; 9.7 min of generation on 2 cores against
+# about 4) the same oracle recipe, measured on the same test episodes: test late Chamfer
+# 0.62x -> 0.55x copy-last's, extrapolate 0.73x -> 0.67x (seed 0; docs/dynamics.md, "More
+# episodes"). Our learned model on them: test 0.43x, extrapolate 0.60x (seed 0).
+trajectories_per_setting: {small: 10}
 settings:
   env1: {split: interpolate, grains: 2197}
   env2: {split: interpolate, grains: 4032}

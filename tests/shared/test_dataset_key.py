@@ -7,9 +7,10 @@ from omegaconf import open_dict
 
 from intphys.shared.dataset import MODEL_ONLY_SCENARIO_KEYS, generation_key
 
-# The small-scale datasets of 2026-12-16. A change here regenerates every user's data
-# (20-60 min per scene on 2 cores): make it on purpose, and say so in docs/data.md.
-SMALL_KEYS = {"fluid_pour": "786627c55419", "fluid_cube_shake": "8ff50579ef1a", "granular_push": "082d21a38818"}
+# The small-scale datasets of 2026-12-16 (GranularPush: of 2026-12-23, 10 trajectories per
+# setting). A change here regenerates every user's data (5-20 min per scene on 2 cores):
+# make it on purpose, and say so in docs/data.md.
+SMALL_KEYS = {"fluid_pour": "786627c55419", "fluid_cube_shake": "8ff50579ef1a", "granular_push": "84744ae107c1"}
 
 
 @pytest.mark.parametrize("scenario", sorted(SMALL_KEYS))
