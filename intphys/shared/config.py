@@ -465,6 +465,15 @@ def validate_scale(scale: DictConfig) -> None:
              "a number in (0, 1]")
 
 
+def _per_scale(sc: DictConfig, key: str, check, what: str) -> None:
+    """``scenario.<key>``: null, or a scene's own value per scale name, each passing ``check``."""
+    own = sc.get(key)
+    _require(own is None or isinstance(own, DictConfig), f"scenario.{key}", own,
+             f"null, or a mapping from scale names to {what}")
+    for name in own or {}:
+        check(own, name)
+
+
 def validate_scenario(sc: DictConfig) -> None:
     _positive_float(sc, "unit_m")
     for m in sc.materials:
@@ -480,16 +489,8 @@ def validate_scenario(sc: DictConfig) -> None:
     _positive_float(sc, "delta")
     _positive_float(sc, "d_min")
     _require(0 < sc.fps_ratio <= 1, "scenario.fps_ratio", sc.fps_ratio, "a number in (0, 1]")
-    own = sc.get("fps_ratio_factor")
-    _require(own is None or isinstance(own, DictConfig), "scenario.fps_ratio_factor", own,
-             "null, or a mapping from scale names to factors ({small: 4.0})")
-    for name in own or {}:
-        _positive_float(own, name)
-    own = sc.get("trajectories_per_setting")
-    _require(own is None or isinstance(own, DictConfig), "scenario.trajectories_per_setting", own,
-             "null, or a mapping from scale names to trajectory counts ({small: 10})")
-    for name in own or {}:
-        _positive_int(own, name)
+    _per_scale(sc, "fps_ratio_factor", _positive_float, "factors ({small: 4.0})")
+    _per_scale(sc, "trajectories_per_setting", _positive_int, "trajectory counts ({small: 10})")
     _positive_int(sc.grid, "resolution", minimum=2)
     _positive_float(sc.grid, "extent")
     _one_of(sc.grid, "extent_unit", EXTENT_UNITS)
