@@ -206,14 +206,20 @@ def _panels_per_split(groups: list[dict], title: str, ylabel: str, path: Path, d
     """One bar panel per split of ``groups`` (one scene's rows), labelled by method and
     setting; ``draw(ax, rows)`` draws the bars of one split, one x slot per row."""
     splits = sorted(dict.fromkeys(g["split"] for g in groups), key=_split_rank)
-    fig, axes = plt.subplots(1, len(splits), figsize=(4.5 * len(splits), 3.8), dpi=100, squeeze=False)
+    # Wider panels for more bars, so that the slanted labels do not run into each other.
+    bars = max(sum(g["split"] == split for g in groups) for split in splits)
+    fig, axes = plt.subplots(1, len(splits), figsize=(max(4.5, 0.5 * bars) * len(splits), 3.8 + 0.1 * bars),
+                             dpi=100, squeeze=False)
     for ax, split in zip(axes[0], splits):
         gs = [g for g in groups if g["split"] == split]
         draw(ax, gs)
         short = short_settings([g["setting"] for g in gs])
-        labels = [g["method"] if short[g["setting"]] in ("default", "") else f"{g['method']}\n{short[g['setting']]}"
-                  for g in gs]
-        ax.set_xticks(range(len(gs)), labels, rotation=35, ha="right", fontsize=7)
+        # one line per key=value, under the method
+        labels = [g["method"] if short[g["setting"]] in ("default", "")
+                  else "\n".join([g["method"], *short[g["setting"]].split(" ")]) for g in gs]
+        upright = any("\n" in label for label in labels)     # slanted multi-line labels overlap
+        ax.set_xticks(range(len(gs)), labels, rotation=90 if upright else 35, ha="center" if upright else "right",
+                      fontsize=7)
         ax.set_title(f"{title}, {split}")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3, axis="y")

@@ -55,6 +55,9 @@ def test_unknown_scenario_names_the_available_options():
     ("scenario.fps_ratio_factor", 4.0, "scenario.fps_ratio_factor=4.0"),
     ("scenario.trajectories_per_setting", 10, "scenario.trajectories_per_setting=10"),
     ("scenario.trajectories_per_setting", {"small": 0}, "scenario.trajectories_per_setting.small=0"),
+    ("scenario.gt_particles", {"max_steps": {"small": 0}}, "scenario.gt_particles.max_steps.small=0"),
+    ("scenario.gt_particles", {"max_steps": {"paper": 100}},
+     "scenario.gt_particles.max_steps={'paper': 100}; allowed: a mapping from small"),
     ("dynamics.frame_stride", 0, "dynamics.frame_stride=0"),
     ("dynamics.graph.max_neighbours", 0, "dynamics.graph.max_neighbours=0"),
     ("dynamics.graph.delta_scale", -1.0, "dynamics.graph.delta_scale=-1.0"),
@@ -224,6 +227,23 @@ def test_fps_ratio_factor_per_scene():
         shake.scenario.fps_ratio_factor["small"] = 0.0
     with pytest.raises(ConfigError, match="scenario.fps_ratio_factor.small=0.0"):
         validate(shake)
+
+
+def test_a_scene_may_give_a_baseline_its_own_step_budget():
+    """``scenario.<baseline>.max_steps.small`` replaces the small scale's budget for that
+    baseline only (the cosine schedule follows it); a command-line value still wins, and
+    the scales that train for epochs ignore it."""
+    own = "+scenario.gt_particles.max_steps={small: 1234}"
+    oracle = compose_cfg(["scale=small", "scenario=fluid_pour", "baseline=gt_particles", own])
+    assert oracle.dynamics.max_steps == 1234 and oracle.dynamics.scheduler.T_max == 1234
+    assert compose_cfg(["scale=small", "scenario=fluid_pour", own]).dynamics.max_steps == 840
+    assert compose_cfg(["scale=small", "scenario=fluid_pour", "baseline=gt_particles"]).dynamics.max_steps == 840
+    typed = compose_cfg(["scale=small", "scenario=fluid_pour", "baseline=gt_particles", own, "dynamics.max_steps=50"])
+    assert typed.dynamics.max_steps == 50
+    assert compose_cfg(["scale=tiny", "scenario=fluid_pour", "baseline=gt_particles", own]).dynamics.max_steps is None
+    # the one scene that uses it: GranularPush's oracle trains twice the steps
+    assert compose_cfg(["scale=small", "scenario=granular_push", "baseline=gt_particles"]).dynamics.max_steps == 1680
+    assert compose_cfg(["scale=small", "scenario=granular_push"]).dynamics.max_steps == 840
 
 
 def test_a_scene_may_settle_longer_than_the_default(make_cfg):

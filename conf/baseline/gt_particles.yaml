@@ -5,6 +5,8 @@
 # evaluation), training perturbs that history with random-walk noise, and the loss is the
 # squared distance to the corresponding particles in units of g dt^2 (losses.py). Training
 # and evaluation use the same particle subset of an episode (pointclouds.particle_subset).
+# It trains for the scale's step budget unless the scene gives it its own
+# (scenario.gt_particles.max_steps.<scale>, read by conf/scale/small.yaml; GranularPush).
 baseline:
   name: gt_particles
 dynamics:

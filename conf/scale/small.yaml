@@ -87,12 +87,15 @@ dynamics:
     emd_weight: 1.0
   optimizer:
     lr: 3.0e-4                  # 1e-3 swung the motion ratio between -0.7 and 0.3 from epoch to epoch
-  # A budget of optimizer steps, the same for every scene and method, so a run trains the
-  # same model on any machine. It was 240 s of wall clock (Lightning Timer): on the
+  # A budget of optimizer steps, the same for every scene and method (one exception below),
+  # so a run trains the same model on any machine. It was 240 s of wall clock (Lightning Timer): on the
   # 2-core machine of 2026-12-15 FluidPour made 837 steps in them and poured (validation
   # motion ratio 0.7-1.0); on one 2.6x slower (2026-12-16) the same 240 s bought 319 steps
   # and a model that did not (0.09; docs/dynamics.md, "Budget"). 840 keeps the first.
-  epochs: 200                   # only bounds the steps: 840 steps end first
-  max_steps: 840
+  # A scene may give a baseline its own budget here, scenario.<baseline>.max_steps.small
+  # (GranularPush's oracle: scenario.gt_particles.max_steps); a command-line
+  # dynamics.max_steps still wins.
+  epochs: 200                   # only bounds the steps: the step budget ends first
+  max_steps: ${oc.select:scenario.${baseline.name}.max_steps.small,840}
   max_time_s: null
   num_threads: 2                # hundreds of points per cloud now: the second core pays

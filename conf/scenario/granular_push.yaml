@@ -58,12 +58,19 @@ settle_frames: 20
 # 0.64x copy-last's (last 10 epochs, seed 0; the best of five cell levels, docs/dynamics.md,
 # "A level of cells"); test 0.82x -> 0.74x, extrapolate 0.73x -> 0.67x. Cells without the
 # latent: 0.79x. The learned model keeps both off (cells: validation 0.72x -> 0.87x, seed 2).
+#
+# And twice the small scale's step budget (conf/scale/small.yaml reads max_steps.small):
+# on 27 training episodes its validation score still falls at 840 steps. With 1680, over
+# seeds 0-2: best validation late Chamfer 0.61-0.65x -> 0.56-0.58x copy-last's, test
+# 0.55-0.57x -> 0.505-0.535x, extrapolate 0.67-0.70x -> 0.63-0.66x; 28 min of training on
+# one thread instead of 14 (docs/dynamics.md, "Twice the steps for the oracle").
 gt_particles:
   burn_in: true
   horizon: 3
   global_context: true
   coarse_steps: 2
   coarse_cell_scale: 2.0
+  max_steps: {small: 1680}
 # Trajectories per setting at each scale (replaces scale.trajectories_per_setting there).
 # At small scale the scale's 4 left 10 training episodes, and the oracle's validation score
 # stopped improving after 600 of its 840 steps whatever its network. With 10 (27 training,

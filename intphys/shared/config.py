@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hydra.utils import get_class
-from omegaconf import DictConfig, open_dict
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from intphys.shared.stages import STAGE_CHOICES
 
@@ -465,13 +465,21 @@ def validate_scale(scale: DictConfig) -> None:
              "a number in (0, 1]")
 
 
-def _per_scale(sc: DictConfig, key: str, check, what: str) -> None:
-    """``scenario.<key>``: null, or a scene's own value per scale name, each passing ``check``."""
-    own = sc.get(key)
+def _per_scale(sc: DictConfig, key: str, check, what: str, scales: Sequence[str] | None = None) -> None:
+    """``scenario.<key>`` (a dotted path): null, or a scene's own value per scale name, each
+    passing ``check``; ``scales``: the scale names that read it (None: any)."""
+    own = OmegaConf.select(sc, key)
     _require(own is None or isinstance(own, DictConfig), f"scenario.{key}", own,
              f"null, or a mapping from scale names to {what}")
     for name in own or {}:
+        _require(scales is None or name in scales, f"scenario.{key}", dict(own),
+                 f"a mapping from {' | '.join(scales or ())} to {what}")
         check(own, name)
+
+
+# Scales whose yaml reads a scene's step budget for a baseline (scenario.<baseline>.max_steps):
+# only small trains for a fixed number of steps; tiny and paper train for epochs.
+STEP_BUDGET_SCALES = ("small",)
 
 
 def validate_scenario(sc: DictConfig) -> None:
@@ -491,6 +499,9 @@ def validate_scenario(sc: DictConfig) -> None:
     _require(0 < sc.fps_ratio <= 1, "scenario.fps_ratio", sc.fps_ratio, "a number in (0, 1]")
     _per_scale(sc, "fps_ratio_factor", _positive_float, "factors ({small: 4.0})")
     _per_scale(sc, "trajectories_per_setting", _positive_int, "trajectory counts ({small: 10})")
+    for name, block in sc.items():      # a baseline's own settings for this scene (scenario.gt_particles)
+        if isinstance(block, DictConfig) and "max_steps" in block:
+            _per_scale(sc, f"{name}.max_steps", _positive_int, "step counts ({small: 1680})", STEP_BUDGET_SCALES)
     _positive_int(sc.grid, "resolution", minimum=2)
     _positive_float(sc.grid, "extent")
     _one_of(sc.grid, "extent_unit", EXTENT_UNITS)
