@@ -241,8 +241,8 @@ def test_a_scene_may_give_a_baseline_its_own_step_budget():
     typed = compose_cfg(["scale=small", "scenario=fluid_pour", "baseline=gt_particles", own, "dynamics.max_steps=50"])
     assert typed.dynamics.max_steps == 50
     assert compose_cfg(["scale=tiny", "scenario=fluid_pour", "baseline=gt_particles", own]).dynamics.max_steps is None
-    # the one scene that uses it: GranularPush's oracle trains twice the steps
-    assert compose_cfg(["scale=small", "scenario=granular_push", "baseline=gt_particles"]).dynamics.max_steps == 1680
+    # the one scene that uses it: GranularPush's oracle trains four times the steps
+    assert compose_cfg(["scale=small", "scenario=granular_push", "baseline=gt_particles"]).dynamics.max_steps == 3360
     assert compose_cfg(["scale=small", "scenario=granular_push"]).dynamics.max_steps == 840
 
 

@@ -64,13 +64,19 @@ settle_frames: 20
 # seeds 0-2: best validation late Chamfer 0.61-0.65x -> 0.56-0.58x copy-last's, test
 # 0.55-0.57x -> 0.505-0.535x, extrapolate 0.67-0.70x -> 0.63-0.66x; 28 min of training on
 # one thread instead of 14 (docs/dynamics.md, "Twice the steps for the oracle").
+# And 3360 (four times the scale's): the validation score still fell at 1680. Over seeds
+# 0-2: best validation late Chamfer 0.56-0.58x -> 0.50-0.53x copy-last's, test
+# 0.505-0.535x -> 0.447-0.480x, extrapolate 0.63-0.66x -> 0.605-0.635x; 52-55 min of
+# training on one thread (docs/dynamics.md, "Four times the steps, or a wider network").
+# At the same cost a 256-wide network at 1680 steps did less (seed 0: validation 0.54x,
+# test 0.470x, against 0.51x and 0.447x).
 gt_particles:
   burn_in: true
   horizon: 3
   global_context: true
   coarse_steps: 2
   coarse_cell_scale: 2.0
-  max_steps: {small: 1680}
+  max_steps: {small: 3360}
 # Trajectories per setting at each scale (replaces scale.trajectories_per_setting there).
 # At small scale the scale's 4 left 10 training episodes, and the oracle's validation score
 # stopped improving after 600 of its 840 steps whatever its network. With 10 (27 training,
