@@ -1,6 +1,6 @@
 """Where a FluidPour rollout's liquid ends: in the target, beside it, or through its floor.
 
-    python -m scripts.target_floor <run dir>/eval [overrides of that run] [--method learned]
+    python -m scripts.target_floor <run dir>/eval [overrides of that run] [--method learned] [--clouds]
 
 For each saved rollout (``eval/rollouts/<split>/<episode>.h5``) of the test and
 extrapolate splits, at the last step: the share of the predicted fluid points over the
@@ -8,7 +8,10 @@ target container's footprint (inside its inner box in x and y), the share of tho
 the inner floor (they went through the bottom: the simulator's never do), and the share
 inside the inner box (the poured fraction the evaluation scores), next to the
 simulator's at the same frame. The overrides name the run's dataset (they compose the
-same config, e.g. ``seed=1``).
+same config, e.g. ``seed=1``). ``--clouds`` adds the same shares of the inferred cloud
+of that frame (the run's read-out, what the model was trained on): how far perception
+alone is from the simulator. The last line gives the mean absolute poured-fraction error
+of each against the simulator.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from intphys.evaluate.rollout_files import read_rollouts
 from intphys.shared.compose import compose_run_config
 from intphys.shared.dataset import DatasetIndex
 from intphys.shared.episode import Episode, read_episode
+from intphys.shared.paths import existing_points_dir
+from intphys.shared.points_io import read_point_clouds
 
 
 @dataclass
@@ -50,16 +55,28 @@ def floor_shares(points: np.ndarray, pose: np.ndarray, inner: np.ndarray) -> Flo
 
 
 
-def episode_shares(ep: Episode, points: np.ndarray, class_id: np.ndarray, start_frame: int = 0
-                   ) -> tuple[FloorShares, FloorShares]:
-    """(predicted, simulated) shares at a rollout's last step: points (H, N, 3), class_id
-    (N,); ``ep`` read at the model's frame stride (its frame k is the model's step k)."""
+def episode_shares(ep: Episode, points: np.ndarray, class_id: np.ndarray, start_frame: int = 0,
+                   cloud: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[FloorShares, ...]:
+    """(predicted, simulated) shares at a rollout's last step, and the inferred cloud's
+    when ``cloud`` (points (K, 3), class ids (K,): the read-out of that frame) is given:
+    points (H, N, 3), class_id (N,); ``ep`` read at the model's frame stride (its frame k
+    is the model's step k)."""
     fluid = ep.classes.index("fluid")
-    frame = start_frame + len(points)
+    frame = last_frame(points, start_frame)
     pose = np.asarray(ep.shapes["target_container"]["pose"][frame], dtype=np.float64)
     inner = target_inner(ep)
-    return (floor_shares(points[-1][class_id == fluid], pose, inner),
-            floor_shares(ep.positions[frame][ep.class_id == fluid], pose, inner))
+    out = (floor_shares(points[-1][class_id == fluid], pose, inner),
+           floor_shares(ep.positions[frame][ep.class_id == fluid], pose, inner))
+    return out if cloud is None else (*out, floor_shares(cloud[0][cloud[1] == fluid], pose, inner))
+
+
+def last_frame(points: np.ndarray, start_frame: int = 0) -> int:
+    """The frame (at the model's stride) a rollout of ``points (H, N, 3)`` ends on."""
+    return start_frame + len(points)
+
+
+def _row(s: FloorShares) -> str:
+    return f"{s.footprint:.2f} | {s.below_floor:.2f} | {s.inside:.2f}"
 
 
 def main(argv=None) -> None:
@@ -67,21 +84,38 @@ def main(argv=None) -> None:
     ap.add_argument("eval_dir", type=Path, help="<run dir>/eval of a FluidPour run")
     ap.add_argument("overrides", nargs="*", help="that run's config overrides (its dataset)")
     ap.add_argument("--method", default="learned")
+    ap.add_argument("--clouds", action="store_true", help="also the run's inferred cloud of the same frame")
     args = ap.parse_args(argv)
     cfg = compose_run_config(["scenario=fluid_pour", *args.overrides])
     index, stride = DatasetIndex.from_config(cfg), frame_stride(cfg)
-    print(f"| split | episode | over the footprint, {args.method} | of those below the floor | inside "
-          "| simulator: over / below / inside |")
-    print("|---|---|---|---|---|---|")
+    clouds_dir = existing_points_dir(cfg) if args.clouds else None
+    head = f"| split | episode | over the footprint, {args.method} | of those below the floor | inside "
+    cols = "|---|---|---|---|---|---|"
+    if clouds_dir:
+        head, cols = head + "| inferred cloud: over / below / inside ", cols + "---|"
+    print(head + "| simulator: over / below / inside |")
+    print(cols)
+    errors: dict[str, list[float]] = {}
     for split in ("test", "extrapolate"):
         for path in index.episode_paths(split):
             saved = args.eval_dir / "rollouts" / split / path.name
             if not saved.exists():
                 continue
             r = read_rollouts(saved)[args.method]
-            p, s = episode_shares(read_episode(path, images=False, frame_stride=stride), r.points, r.class_id, r.start_frame)
-            print(f"| {split} | {path.stem} | {p.footprint:.2f} | {p.below_floor:.2f} | {p.inside:.2f} | "
-                  f"{s.footprint:.2f} / {s.below_floor:.2f} / {s.inside:.2f} |")
+            cloud = None
+            if clouds_dir:
+                cloud = read_point_clouds(clouds_dir / path.name)[0][::stride][last_frame(r.points, r.start_frame)]
+            ep = read_episode(path, images=False, frame_stride=stride)
+            p, s, *c = episode_shares(ep, r.points, r.class_id, r.start_frame, cloud)
+            errors.setdefault(f"{split} {args.method}", []).append(abs(p.inside - s.inside))
+            extra = ""
+            if c:
+                errors.setdefault(f"{split} inferred cloud", []).append(abs(c[0].inside - s.inside))
+                extra = f"{c[0].footprint:.2f} / {c[0].below_floor:.2f} / {c[0].inside:.2f} | "
+            print(f"| {split} | {path.stem} | {_row(p)} | {extra}{s.footprint:.2f} / {s.below_floor:.2f} / "
+                  f"{s.inside:.2f} |")
+    print("mean |inside - simulator's| at the last step: " +
+          ", ".join(f"{k} {np.nanmean(v):.3f}" for k, v in errors.items()))
 
 
 if __name__ == "__main__":

@@ -25,6 +25,8 @@ dynamics:
     shape_radius_scale: 1.0
   # So was the scene's gradient through the bounds' clamp (scenario.bounds_gradient).
   bounds_gradient: none
+  # And the scene's gradient clip (scenario.gradient_clip_val).
+  gradient_clip_val: null
   checkpoint_metric: val/late_chamfer
   data:
     source: particles

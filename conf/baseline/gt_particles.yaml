@@ -30,6 +30,8 @@ dynamics:
     coarse_cell_scale: ${oc.select:scenario.gt_particles.coarse_cell_scale,2.0}
   # So was the scene's gradient through the bounds' clamp (scenario.bounds_gradient).
   bounds_gradient: none
+  # And the scene's gradient clip (scenario.gradient_clip_val).
+  gradient_clip_val: null
   checkpoint_metric: val/late_chamfer
   data:
     source: particles

@@ -12,6 +12,9 @@
 baseline:
   name: nerf_dy
 dynamics:
+  # Its own trainer (intphys/dynamics/nerf_dy/stage.py) does not clip: the scene's gradient
+  # clip (scenario.gradient_clip_val) stays out of its key.
+  gradient_clip_val: null
   data:
     source: inferred
   nerf_dy:

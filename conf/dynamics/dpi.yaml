@@ -94,6 +94,10 @@ max_steps: null               # optional cap on optimizer steps: the same model 
 # every optimizer step: validation, the probe and the checkpoints see the averaged
 # weights. null: off (the weights of the last step).
 ema_decay: null
+# Clip the global norm of the gradient at this value before each optimizer step (Lightning's
+# gradient_clip_val, for this stage only; it wins over trainer.gradient_clip_val). null: off.
+# A scene may set its own (scenario.gradient_clip_val: FluidPour).
+gradient_clip_val: ${oc.select:scenario.gradient_clip_val,null}
 num_threads: null             # torch CPU threads during the stage (null: torch's default)
 eval_horizon: null            # rollout length of the summary's test check (null: whole episode)
 # What best.ckpt is chosen by: val/loss (the training loss on validation windows), or

@@ -88,5 +88,12 @@ readout:
   # as background in step 2 of the read-out (intphys/points/extract.py); a scene may set its
   # own (scenario.see_through_glass: FluidPour).
   see_through_glass: ${oc.select:scenario.see_through_glass,false}
+  # Drop the points labelled as free matter that lie inside a known shape's walls (their
+  # boxes from the scene class, their poses from the episode; intphys/points/solids.py):
+  # a glass floor under the liquid takes the liquid's label. Off: on FluidPour it emptied
+  # the floor but raised the clouds' own poured-fraction error 0.126 -> 0.286 (test) and
+  # the fluid's Chamfer 0.0223 -> 0.0234 m (validation; docs/perception.md). A scene may
+  # set its own (scenario.carve_known_solids).
+  carve_known_solids: ${oc.select:scenario.carve_known_solids,false}
   block: 65536                 # points per field call
   frames_per_encode: 8

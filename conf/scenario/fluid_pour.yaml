@@ -81,6 +81,14 @@ shape_radius_scale: 5
 # (lower or level in each), test poured-fraction error 0.238 -> 0.167, and no seed left with
 # the target drained (seed 0: 0.68 x copy-last's -> 0.20 x).
 bounds_gradient: straight_through
+# One seed in three blew up early in training (validation loss 12.6 at epoch 4, where the
+# others stay under 0.7) and never caught up within the 840 steps: gradient norms are
+# heavy-tailed (median 21, 99th percentile 346 over the first 100 steps, 8-13 later), so
+# the clip at 20 cuts the spikes and little else. Over 3 seeds on the same clouds,
+# validation late Chamfer (last 10 epochs) 0.0885 -> 0.0742, validation poured-fraction
+# error 0.182 -> 0.104, test 0.55/0.26/0.38 x copy-last's -> 0.24/0.21/0.39 x
+# (docs/dynamics.md, "Clipping the gradient"). Read by dynamics.gradient_clip_val.
+gradient_clip_val: 20         # an integer, as the measured models were keyed (20.0 makes another key)
 cameras:
   target_m: [-0.03, 0.0, 0.25]
   radius_m: 0.95

@@ -268,7 +268,8 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
         log.warning(short)
     trainer = make_trainer(cfg, STAGE, out_dir, max_epochs=dynamics_epochs(cfg.dynamics, cfg.scenario),
                            monitor=cfg.dynamics.get("checkpoint_metric", "val/loss"),
-                           max_steps=int(cfg.dynamics.get("max_steps") or -1), extra_callbacks=extra)
+                           max_steps=int(cfg.dynamics.get("max_steps") or -1), extra_callbacks=extra,
+                           **clip_override(cfg.dynamics.get("gradient_clip_val")))
     t0 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=None if fast else resume_checkpoint(out_dir))
     train_time = time.perf_counter() - t0
@@ -295,6 +296,12 @@ def _train_or_reuse(cfg: DictConfig, index: DatasetIndex, key: str, out_dir: Pat
     log.info("dynamics test rollouts: Chamfer %.5f vs copy-last %.5f", summary["test_chamfer"],
              summary["copy_last_chamfer"])
     return summary
+
+
+def clip_override(clip) -> dict:
+    """Trainer arguments for ``dynamics.gradient_clip_val``: none when null (the trainer's
+    own setting stands), else the global-norm clip at that value."""
+    return {} if clip is None else {"gradient_clip_val": float(clip), "gradient_clip_algorithm": "norm"}
 
 
 def weight_averaging(decay) -> list:

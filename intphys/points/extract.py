@@ -33,6 +33,11 @@ Per frame:
    FluidPour at small scale, opaque containers: visible-first voting gave the fluid a
    precision of 0.91 where plain all-view voting gave 0.33 — in the side views the
    containers cover the fluid.)
+4b. Known solids (``free_classes`` and a per-frame ``solid`` mask, ``points.solids``): a
+   point labelled as free matter inside a known shape's walls is dropped (unlabelled).
+   The known shapes' boxes and states are given (the dynamics model gets the same
+   states), and free matter cannot be inside a solid; yet a glass floor seen with the
+   liquid above it takes the liquid's label in every view.
 5. Isolated voxels (``min_neighbours`` > 0): a labelled point with fewer than
    ``min_neighbours`` points of its own class among its 26 grid neighbours is dropped.
    Farthest point sampling picks the points farthest from the rest first, so a stray
@@ -250,6 +255,8 @@ class PointExtractor:
             kept (0: keep every point).
         see_through: class ids whose mask pixels carve like background (glass-like
             shapes, step 2).
+        free_classes: class ids of the free materials; with a ``solid`` mask, their points
+            inside a known solid are dropped (step 4b).
     """
 
     grid: Grid
@@ -265,12 +272,15 @@ class PointExtractor:
     min_views: int = 2
     min_neighbours: int = 0
     see_through: tuple[int, ...] = ()
+    free_classes: tuple[int, ...] = ()
 
     def __post_init__(self):
         self.points = self.grid.points()
 
-    def frame(self, field_: nn.Module, views: SourceViews, masks: Tensor, proj: Projection, cams: Tensor) -> FrameCloud:
-        """One frame: views (B = 1, V source views = all views), masks (V, H, W) class ids."""
+    def frame(self, field_: nn.Module, views: SourceViews, masks: Tensor, proj: Projection, cams: Tensor,
+              solid: np.ndarray | None = None) -> FrameCloud:
+        """One frame: views (B = 1, V source views = all views), masks (V, H, W) class ids;
+        ``solid (G,)`` bool: grid points inside a known solid (None: no such test)."""
         with torch.inference_mode():
             hull = carve(proj, masks, self.dilate_px, self.min_views, self.see_through)   # (G,)
             if self.carve:
@@ -296,6 +306,10 @@ class PointExtractor:
             classes_at = torch.gather(masks.flatten(1), 1, proj.pix[:, kept])   # (V, K)
             pts = self.points[kept].numpy()
             labels = vote_labels(classes_at, vis, inside, self.n_classes).numpy()
+        if solid is not None:
+            in_solid = np.isin(labels, self.free_classes) & solid[kept.numpy()]
+            stats["in_solid"] = int(in_solid.sum())
+            labels = np.where(in_solid, 0, labels)  # unlabelled: neither sampled nor in ``dense``
         stray = np.zeros(len(labels), bool)
         voted = np.isin(labels, self.classes)
         stray[voted] = isolated(kept.numpy()[voted], labels[voted], self.grid.resolution, self.min_neighbours)
@@ -314,8 +328,9 @@ class PointExtractor:
         return FrameCloud(points, np.concatenate(out_c), {**stats, "kept": int(len(points))}, dense=dense)
 
     def episode(self, encoder: nn.Module, field_: nn.Module, images: np.ndarray, masks: np.ndarray,
-                K: np.ndarray, E: np.ndarray, device="cpu") -> list[FrameCloud]:
-        """All frames of one episode: images (T, V, H, W, 3) uint8, masks (T, V, H, W), K (V, 3, 3), E (V, 4, 4)."""
+                K: np.ndarray, E: np.ndarray, device="cpu", solids: np.ndarray | None = None) -> list[FrameCloud]:
+        """All frames of one episode: images (T, V, H, W, 3) uint8, masks (T, V, H, W), K (V, 3, 3),
+        E (V, 4, 4); ``solids (T, G)`` bool: grid points inside a known solid per frame (step 4b)."""
         T, V, H, W = masks.shape
         Kt, Et = torch.as_tensor(K, dtype=torch.float32), torch.as_tensor(E, dtype=torch.float32)
         proj = Projection.of(self.points, Kt, Et, (H, W))
@@ -330,5 +345,6 @@ class PointExtractor:
                                     Et.to(device).expand(b, -1, -1, -1))
                 for i in range(b):
                     views = SourceViews(allv.feats[i:i + 1], allv.K[i:i + 1], allv.E[i:i + 1], allv.image_hw)
-                    out.append(self.frame(field_, views, torch.from_numpy(masks[a + i]).long(), proj, cams))
+                    out.append(self.frame(field_, views, torch.from_numpy(masks[a + i]).long(), proj, cams,
+                                          None if solids is None else solids[a + i]))
         return out

@@ -21,6 +21,7 @@ from omegaconf import DictConfig
 from intphys.perception.stage import load_trained
 from intphys.points.extract import Grid, PointExtractor
 from intphys.points.quality import chamfer_by_class
+from intphys.points.solids import shape_boxes, solid_masks
 from intphys.shared.config import fps_ratio, render_opacity
 from intphys.shared.dataset import SPLIT_NAMES, DatasetIndex, write_json_atomic
 from intphys.shared.episode import read_episode
@@ -55,7 +56,24 @@ def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:
                           frames_per_encode=int(r.frames_per_encode),
                           occluder_threshold=float(r.occluder_threshold), min_views=int(r.min_views),
                           min_neighbours=int(r.get("min_neighbours", 0)),
-                          see_through=see_through_classes(cfg, list(classes)))
+                          see_through=see_through_classes(cfg, list(classes)),
+                          free_classes=tuple(classes.index(m) for m in index.materials))
+
+
+class KnownSolids:
+    """Per episode, the (T, G) mask of grid points inside a known shape's walls
+    (``perception.readout.carve_known_solids``; ``points.solids``); the boxes of each
+    setting are built once."""
+
+    def __init__(self, cfg: DictConfig, grid_points: np.ndarray):
+        self.cfg, self.grid_points, self.boxes = cfg, grid_points, {}
+
+    def of(self, ep) -> np.ndarray:
+        setting = str(ep.attrs["setting"])
+        if setting not in self.boxes:
+            self.boxes[setting] = shape_boxes(self.cfg, setting)
+        poses = {name: ep.shapes[name]["pose"] for name in self.boxes[setting] if name in ep.shapes}
+        return solid_masks(self.grid_points, self.boxes[setting], poses)
 
 
 def checkpoint_stamp(checkpoint: str) -> str:
@@ -92,6 +110,8 @@ def _read_clouds(cfg: DictConfig) -> dict:
     out_dir = points_dir(cfg)
     out_dir.mkdir(parents=True, exist_ok=True)
     extractor = make_extractor(cfg, index)
+    carve_solids = bool(cfg.perception.readout.get("carve_known_solids", False))
+    solids = KnownSolids(cfg, extractor.points.numpy().astype(np.float64)) if carve_solids else None
     classes = index.classes
     pkey = points_key(cfg)
     stamp = checkpoint_stamp(ckpt)
@@ -112,7 +132,7 @@ def _read_clouds(cfg: DictConfig) -> dict:
             else:
                 t0 = time.perf_counter()
                 frames = extractor.episode(encoder, field, ep.images, ep.masks, ep.intrinsics, ep.extrinsics,
-                                           device=device)
+                                           device=device, solids=None if solids is None else solids.of(ep))
                 took = time.perf_counter() - t0
                 n_extracted += len(frames)
                 clouds = [(fc.points, fc.class_id) for fc in frames]
@@ -123,6 +143,8 @@ def _read_clouds(cfg: DictConfig) -> dict:
                     "threshold": extractor.threshold, "occupancy": "1 - exp(-sigma * voxel)",
                     "voxel_m": extractor.grid.voxel, "grid_resolution": extractor.grid.resolution,
                     "fps_ratio": extractor.fps_ratio, "carved": extractor.carve, "min_views": extractor.min_views,
+                    "carve_known_solids": carve_solids,
+                    "in_solid_dropped": int(sum(fc.stats.get("in_solid", 0) for fc in frames)),
                     "extract_time_s": took, "chamfer_before_fps": json.dumps(dense)})
             if took is not None:
                 extract_time += float(took)

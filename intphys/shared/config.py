@@ -248,6 +248,7 @@ def validate_perception(p: DictConfig, scale: DictConfig, sc: DictConfig) -> Non
                  _path(r, key), value, "an occupancy in (0, 1)")
     _bool(r, "carve")
     _bool(r, "see_through_glass")
+    _bool(r, "carve_known_solids")
     _positive_int(r, "dilate_px", minimum=0)
     _positive_int(r, "min_neighbours", minimum=0)
     min_views = _get(r, "min_views")
@@ -331,6 +332,8 @@ def validate_dynamics(d: DictConfig) -> None:
     _optional_positive_int(d, "max_steps")
     _optional_positive_int(d, "num_threads")
     _optional_positive_int(d, "eval_horizon")
+    if "gradient_clip_val" in d:
+        _optional_positive_float(d, "gradient_clip_val")
     ema = _get(d, "ema_decay")
     _require(ema is None or (isinstance(ema, (int, float)) and not isinstance(ema, bool) and 0 < ema < 1),
              _path(d, "ema_decay"), ema, "a decay in (0, 1), or null (no weight averaging)")

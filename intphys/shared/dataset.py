@@ -36,7 +36,7 @@ class MissingStageOutput(FileNotFoundError):
 # class built the data, and the path moved once without changing a byte of it.
 MODEL_ONLY_SCENARIO_KEYS = ("grid", "fps_ratio", "delta", "d_min", "quantities", "dynamics_epochs", "scene",
                             "gt_particles", "fps_ratio_factor", "see_through_glass", "shape_radius_scale",
-                            "bounds_gradient")
+                            "bounds_gradient", "gradient_clip_val", "carve_known_solids")
 # Scenario entries that reach the data through ``scale`` (a scene's own value for a scale,
 # read by the scale's yaml): they enter the key there, as the value the run uses.
 SCALE_SCENARIO_KEYS = ("trajectories_per_setting",)

@@ -85,7 +85,7 @@ def hashed_part(cfg: DictConfig, hashed_only_when_set: dict) -> dict:
 
 
 # Read-out keys added after clouds were cached (``hashed_part``).
-READOUT_KEYS_HASHED_ONLY_WHEN_SET = {"min_neighbours": 0, "see_through_glass": False}
+READOUT_KEYS_HASHED_ONLY_WHEN_SET = {"min_neighbours": 0, "see_through_glass": False, "carve_known_solids": False}
 
 
 def points_key(cfg: DictConfig) -> str:
@@ -122,7 +122,7 @@ KEYS_HASHED_ONLY_WHEN_SET = {"checkpoint_metric": "val/loss", "max_steps": None,
                              "data.observed_windows": False, "acceleration_unit": "gravity",
                              "data.rotate_z": False, "integrator": "second_order",
                              "network.coarse_steps": 0, "graph.coarse_cell_scale": 2.0,
-                             "data.train_episodes": None}
+                             "data.train_episodes": None, "gradient_clip_val": None}
 # Keys that set how fast a model trains, not which model: in no key.
 KEYS_NOT_HASHED = ("num_threads",)
 

@@ -71,14 +71,16 @@ def make_callbacks(cfg: DictConfig, ckpt_dir: Path, monitor: str, with_logger: b
 
 
 def make_trainer(cfg: DictConfig, stage: str, ckpt_dir: Path, max_epochs: int,
-                 monitor: str = "val/loss", max_steps: int = -1, extra_callbacks=()) -> L.Trainer:
+                 monitor: str = "val/loss", max_steps: int = -1, extra_callbacks=(), **overrides) -> L.Trainer:
     """``cfg.trainer`` instantiated for ``stage``: checkpoints in ``ckpt_dir``, events of the
     configured logger under ``<logger.save_dir>/<stage>``, the configured callbacks plus
-    the stage's own. ``fast_dev_run`` disables checkpoints and logger (Lightning)."""
+    the stage's own; ``overrides``: Trainer arguments of this stage that win over
+    ``cfg.trainer`` (e.g. ``gradient_clip_val``). ``fast_dev_run`` disables checkpoints
+    and logger (Lightning)."""
     logger = make_logger(cfg, stage)
     callbacks = [*make_callbacks(cfg, ckpt_dir, monitor, logger is not None), *extra_callbacks]
     return instantiate(cfg.trainer, max_epochs=max_epochs, max_steps=max_steps, logger=logger or False,
-                       callbacks=callbacks, default_root_dir=str(ckpt_dir), _convert_="all")
+                       callbacks=callbacks, default_root_dir=str(ckpt_dir), _convert_="all", **overrides)
 
 
 def optimizers(parameters, optimizer_factory, scheduler_factory=None, monitor: str = "val/loss"):

@@ -185,7 +185,25 @@ def test_fluid_pour_passes_the_loss_through_the_bounds_clamp_and_only_its_learne
         generation_key(make_cfg(["scenario=fluid_pour"]))
 
 
-@pytest.mark.parametrize("key, other", [("min_neighbours", 3), ("see_through_glass", "true")])
+def test_fluid_pour_clips_the_gradient_of_its_learned_models_only(make_cfg):
+    """scenario.gradient_clip_val: FluidPour's models from inferred clouds (ours and
+    gns_inferred) clip the gradient's norm at 20; its particle baselines, NeRF-dy (whose
+    trainer does not clip) and the other scenes keep null; the dataset key does not see it."""
+    from intphys.shared.dataset import generation_key
+
+    def clip(*o):
+        return make_cfg(list(o)).dynamics.gradient_clip_val
+    assert clip("scenario=fluid_pour") == clip("scenario=fluid_pour", "baseline=gns_inferred") == 20.0
+    for baseline in ("gt_particles", "gns", "nerf_dy"):
+        assert clip("scenario=fluid_pour", f"baseline={baseline}") is None
+    assert clip("scenario=granular_push") is None and clip("scenario=fluid_cube_shake") is None
+    assert clip("scenario=fluid_pour", "dynamics.gradient_clip_val=null") is None
+    assert generation_key(make_cfg(["scenario=fluid_pour", "scenario.gradient_clip_val=null"])) == \
+        generation_key(make_cfg(["scenario=fluid_pour"]))
+
+
+@pytest.mark.parametrize("key, other", [("min_neighbours", 3), ("see_through_glass", "true"),
+                                        ("carve_known_solids", "true")])
 def test_read_out_keys_added_later_keep_the_clouds_cached_before_them(make_cfg, key, other):
     """At its old behaviour a later read-out key enters no points key; any other value does."""
     from omegaconf import open_dict

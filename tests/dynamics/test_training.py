@@ -164,6 +164,59 @@ def test_weight_averaging_saves_the_averaged_weights_and_keeps_old_keys(syntheti
     assert torch.equal(model.state_dict()[name[len("simulator."):]], value)      # the averaged one, not the last
 
 
+def test_gradient_clip_reaches_the_dynamics_trainer_and_only_its_key(synthetic, monkeypatch):
+    """``dynamics.gradient_clip_val``: the dynamics stage's Trainer clips the global norm at
+    that value (the trainer group's own setting stays for the other stages); null, the
+    default, leaves every model key as it was, any value makes a new one."""
+    from intphys.shared.paths import dynamics_key
+
+    base = ["baseline=gt_particles", "dynamics.epochs=1", "dynamics.max_steps=2", "+trainer.limit_train_batches=2"]
+    plain, clipped = synthetic("granular_push", base), synthetic("granular_push", [*base, "dynamics.gradient_clip_val=0.5"])
+    no_field = plain.copy()
+    with open_dict(no_field):
+        del no_field.dynamics["gradient_clip_val"]
+    assert dynamics_key(plain, "src") == dynamics_key(no_field, "src") != dynamics_key(clipped, "src")
+    assert plain.trainer.gradient_clip_val is None
+    made = []
+    real = stage.make_trainer
+
+    def spy(*args, **kwargs):
+        made.append(real(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(stage, "make_trainer", spy)
+    norms = []
+    # Lightning passes the step a closure that runs the backward pass and then clips: run
+    # it, read the norm the update will use, then step on those gradients.
+    real_step = torch.optim.Adam.step
+
+    def seen_step(self, closure=None):
+        with torch.enable_grad():
+            loss = closure() if closure is not None else None
+        grads = [p.grad for g in self.param_groups for p in g["params"] if p.grad is not None]
+        norms.append(float(torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(x) for x in grads]))))
+        real_step(self)
+        return loss
+
+    monkeypatch.setattr(torch.optim.Adam, "step", seen_step)
+    summary = stage.run(clipped)
+    assert summary["steps"] == 2 and np.isfinite(summary["test_chamfer"])
+    assert made[-1].gradient_clip_val == 0.5 and made[-1].gradient_clip_algorithm == "norm"
+    assert len(norms) == 2 and max(norms) <= 0.5 + 1e-5
+    norms.clear()
+    stage.run(synthetic("granular_push", [*base, "dynamics.max_steps=1"]))     # unclipped: a norm above 0.5 seen
+    assert made[-1].gradient_clip_val is None and norms and max(norms) > 0.5
+
+
+def test_a_gradient_clip_that_is_not_positive_fails_at_start(make_cfg):
+    from intphys.shared.config import ConfigError, validate_dynamics
+
+    for bad in (0, -1.0, "big"):
+        cfg = make_cfg([f"dynamics.gradient_clip_val={bad}"])
+        with pytest.raises(ConfigError, match=r"dynamics.gradient_clip_val="):
+            validate_dynamics(cfg.dynamics)
+
+
 def test_an_ema_decay_outside_0_1_fails_at_start(make_cfg):
     from intphys.shared.config import ConfigError, validate_dynamics
 

@@ -35,3 +35,15 @@ def test_last_step_of_a_rollout_against_the_simulators_frame():
     p, s = episode_shares(ep, pred, np.array([1, 1, 3]))
     assert (p.footprint, p.below_floor, p.inside) == pytest.approx((1.0, 0.5, 0.5))
     assert (s.footprint, s.below_floor, s.inside) == pytest.approx((1.0, 0.0, 1.0))
+
+
+def test_the_inferred_cloud_of_the_last_frame_is_scored_beside_them():
+    """With the read-out of the rollout's last frame: its fluid points' shares too (a
+    point below the floor, one inside, a container point that does not count)."""
+    sim = np.zeros((3, 1, 3))
+    ep = make_episode(sim, np.ones(1), POUR, {"target_container": still_pose([0, 0, 0.07], 3)},
+                      params={"target": [1.0, 1.0, 0.5]}, unit_m=0.2)
+    cloud = (np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.05], [0.0, 0.0, 0.05]]), np.array([1, 1, 3]))
+    p, s, c = episode_shares(ep, np.zeros((2, 1, 3)), np.array([1]), cloud=cloud)
+    assert (c.footprint, c.below_floor, c.inside) == pytest.approx((1.0, 0.5, 0.5))
+    assert len(episode_shares(ep, np.zeros((2, 1, 3)), np.array([1]))) == 2
