@@ -6,9 +6,10 @@ cannot occupy a solid, yet a read-out labels such voxels as liquid: a glass wall
 seen with the liquid behind (or above) it takes the liquid's class in every view
 (``intphys.generate.raycast`` gives a glass pixel the class of what lies behind it), and
 at small scale FluidPour's target has a 4.2 cm floor, almost two voxels of 2.3 cm, under
-a pool about 1 cm deep. ``perception.readout.carve_known_solids`` drops the free-matter
-points inside a solid (``PointExtractor``'s step 4b); ``solid_masks`` gives, per frame, the
-grid points to drop.
+a thin pool. ``perception.readout.carve_known_solids`` drops the free-matter points
+inside a solid (``PointExtractor``'s step 4b); ``solid_masks`` gives, per frame, the grid
+points to drop. Off by default: on FluidPour the clouds' poured fraction got worse with it
+(docs/perception.md, "Liquid in the glass floor").
 
 Glossary: T frames, G grid points, B boxes of one shape.
 """
