@@ -26,6 +26,7 @@ from intphys.shared.config import fps_ratio, render_opacity
 from intphys.shared.dataset import SPLIT_NAMES, DatasetIndex, write_json_atomic
 from intphys.shared.episode import read_episode
 from intphys.shared.locks import key_lock
+from intphys.shared.materials import MATERIAL_OF_CLASS
 from intphys.shared.paths import perception_key, points_dir, points_key, readout_grid
 from intphys.shared.points_io import read_point_clouds, write_point_clouds
 from intphys.shared.training import resolve_accelerator
@@ -57,7 +58,8 @@ def make_extractor(cfg: DictConfig, index: DatasetIndex) -> PointExtractor:
                           occluder_threshold=float(r.occluder_threshold), min_views=int(r.min_views),
                           min_neighbours=int(r.get("min_neighbours", 0)),
                           see_through=see_through_classes(cfg, list(classes)),
-                          free_classes=tuple(classes.index(m) for m in index.materials))
+                          free_classes=tuple(i for i, c in enumerate(classes)
+                                             if MATERIAL_OF_CLASS.get(c) in index.materials))
 
 
 class KnownSolids:

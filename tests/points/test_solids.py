@@ -84,3 +84,21 @@ def test_the_extractor_drops_free_points_inside_a_solid_and_keeps_the_rest():
     assert {tuple(p) for p in c1} == {tuple(p) for p in p1 if p[2] >= 0.1}
     np.testing.assert_array_equal(carved.points[carved.class_id == 2], plain.points[plain.class_id == 2])
     assert carved.stats["in_solid"] == (p1[:, 2] < 0.1).sum() and "in_solid" not in plain.stats
+
+
+@pytest.mark.parametrize("scene, free", [("fluid_pour", ["fluid"]), ("fluid_cube_shake", ["fluid", "cube"]),
+                                         ("granular_push", ["granular"])])
+def test_the_extractor_knows_each_scenes_free_classes(make_cfg, scene, free):
+    """The classes of the free materials (a cube's class is ``cube``, its material
+    ``rigid``), not the known shapes', are the ones carved out of the solids."""
+    from intphys.points.stage import make_extractor
+
+    cfg = make_cfg([f"scenario={scene}"])
+    classes = list(cfg.scenario.classes)
+
+    class Index:                    # what make_extractor reads of a dataset's index
+        materials = list(cfg.scenario.materials)
+
+    Index.classes = classes
+    ex = make_extractor(cfg, Index())
+    assert sorted(classes[i] for i in ex.free_classes) == sorted(free)
