@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from intphys.dynamics.stage import frame_stride
-from intphys.evaluate.quantities import box_frame, target_inner
+from intphys.evaluate.quantities import target_inner
+from intphys.generate.geometry import to_shape_frame
 from intphys.evaluate.rollout_files import read_rollouts
 from intphys.shared.compose import compose_run_config
 from intphys.shared.dataset import DatasetIndex
@@ -46,7 +47,7 @@ def floor_shares(points: np.ndarray, pose: np.ndarray, inner: np.ndarray) -> Flo
     """points (K, 3) of fluid; pose (7,) of the target; inner (3,) its inner size (m)."""
     if len(points) == 0:
         return FloorShares(np.nan, np.nan, np.nan)
-    local = box_frame(points, pose)                                     # the target's frame, centre at 0
+    local = to_shape_frame(points, pose)                                     # the target's frame, centre at 0
     over = (np.abs(local[:, :2]) <= inner[:2] / 2).all(axis=1)
     below = local[:, 2] < -inner[2] / 2
     inside = over & (np.abs(local[:, 2]) <= inner[2] / 2)

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from intphys.evaluate.motion import per_step_mean
-from intphys.generate.geometry import quat_to_matrix
+from intphys.generate.geometry import to_shape_frame
 from intphys.shared.episode import Episode
 
 
@@ -84,15 +84,10 @@ def _poses(ep: Episode, shape: str, steps: int) -> np.ndarray:
     return np.asarray(ep.shapes[shape]["pose"][1:steps + 1], dtype=np.float64)
 
 
-def box_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """``points (K, 3)`` in the frame of ``pose (7,)`` (position, quaternion wxyz): (K, 3)."""
-    return (points - pose[:3]) @ quat_to_matrix(pose[3:])    # row form of R^T (p - t)
-
-
 def inside_box(points: np.ndarray, pose: np.ndarray, inner: np.ndarray) -> np.ndarray:
     """(K,) bool: ``points (K, 3)`` inside the box of size ``inner (3,)`` centred at the
     position of ``pose (7,)``, in the pose's frame."""
-    return (np.abs(box_frame(points, pose)) <= np.asarray(inner) / 2).all(axis=1)
+    return (np.abs(to_shape_frame(points, pose)) <= np.asarray(inner) / 2).all(axis=1)
 
 
 def fraction_inside(frames: np.ndarray | Sequence[np.ndarray], poses: np.ndarray, inner: np.ndarray) -> np.ndarray:

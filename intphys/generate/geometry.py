@@ -53,6 +53,24 @@ def transform(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     return points @ R.T + pose[:3]
 
 
+def to_shape_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """World ``points (M, 3)`` in the local frame of a shape at ``pose (7,)``: (M, 3). The
+    inverse of ``transform``."""
+    return (points - pose[:3]) @ quat_to_matrix(pose[3:])             # row form of R^T (p - t)
+
+
+def inside_boxes(points: np.ndarray, boxes: np.ndarray, pose: np.ndarray, depth: float = 0.0) -> np.ndarray:
+    """(M,) bool: world ``points (M, 3)`` at least ``depth`` (m) inside any of ``boxes
+    (B, 2, 3)`` (centre, half size; local) of a shape at ``pose (7,)``. With depth 0 a
+    point on a face counts as inside; the leak check asks for one particle size of depth,
+    since resting liquid sinks about half a particle into a wall."""
+    local = to_shape_frame(points, pose)
+    inside = np.zeros(len(points), dtype=bool)
+    for centre, half in boxes:
+        inside |= (np.abs(local - centre) <= half - depth).all(axis=1)
+    return inside
+
+
 def sample_box_surfaces(boxes: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` points uniformly on the union of box surfaces (area-weighted), ``(n, 3)``."""
     faces = []  # (centre, u half-axis, v half-axis, area)

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from intphys.generate.geometry import quat_to_matrix, transform
+from intphys.generate.geometry import inside_boxes
 
 
 @dataclass
@@ -60,12 +60,7 @@ def check_episode(positions: np.ndarray, dt: float, bounds: np.ndarray, particle
     in_walls = 0.0
     for boxes, poses in walls:
         for t in range(0, T, max(1, T // 10)):
-            inside = np.zeros(N, bool)
-            R_inv = _inverse_pose(poses[t])
-            local = transform(positions[t], R_inv)
-            for c, h in boxes:
-                # deeper than one particle size: resting SPH liquid sinks ~half a particle into walls
-                inside |= (np.abs(local - c) < h - particle_size).all(-1)
+            inside = inside_boxes(positions[t], boxes, poses[t], depth=particle_size)
             in_walls = max(in_walls, float(inside.mean()))
     reasons = []
     if not conserved:
@@ -81,10 +76,3 @@ def check_episode(positions: np.ndarray, dt: float, bounds: np.ndarray, particle
     return StabilityReport(finite, conserved, max_speed, at_walls, float(outside), in_walls,
                            not reasons, "; ".join(reasons) or "ok")
 
-
-def _inverse_pose(pose: np.ndarray) -> np.ndarray:
-    """Pose (7,) of the inverse transform."""
-    w, x, y, z = pose[3:]
-    q_inv = np.array([w, -x, -y, -z])
-    R_inv = quat_to_matrix(q_inv)
-    return np.concatenate([-(R_inv @ pose[:3]), q_inv])

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from omegaconf import DictConfig
 
-from intphys.generate.geometry import quat_to_matrix
+from intphys.generate.geometry import inside_boxes
 from intphys.generate.scenes import make_scene
 
 
@@ -29,16 +29,6 @@ def shape_boxes(cfg: DictConfig, setting: str) -> dict[str, np.ndarray]:
     ``cfg.scale``: the boxes the simulator collided the matter with."""
     spec = make_scene(cfg.scenario).build_setting(cfg.scale, setting)
     return {s.name: np.asarray(s.boxes, dtype=np.float64) for s in spec.shapes}
-
-
-def inside_boxes(points: np.ndarray, boxes: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """(G,) bool: ``points (G, 3)`` (world) inside any of ``boxes (B, 2, 3)`` of a shape
-    at ``pose (7,)`` (position, quaternion wxyz). A point on a face counts as inside."""
-    local = (points - pose[:3]) @ quat_to_matrix(pose[3:])              # row form of R^T (p - t)
-    inside = np.zeros(len(points), dtype=bool)
-    for centre, half in boxes:
-        inside |= (np.abs(local - centre) <= half).all(axis=1)
-    return inside
 
 
 def solid_masks(points: np.ndarray, boxes: dict[str, np.ndarray], poses: dict[str, np.ndarray]) -> np.ndarray:

@@ -5,7 +5,15 @@ import pytest
 from conftest import compose_cfg
 
 from intphys.generate.actions import pour_actions, push_actions, shake_actions
-from intphys.generate.geometry import open_container_boxes, quat_to_matrix, quat_y, sample_box_surfaces, transform
+from intphys.generate.geometry import (
+    inside_boxes,
+    open_container_boxes,
+    quat_to_matrix,
+    quat_y,
+    sample_box_surfaces,
+    to_shape_frame,
+    transform,
+)
 
 
 def test_box_surface_samples_lie_on_a_face():
@@ -24,6 +32,27 @@ def test_quaternion_tilt_rotates_up_towards_plus_x():
     np.testing.assert_allclose(R @ [0, 0, 1], [1, 0, 0], atol=1e-12)
     pose = np.concatenate([[1.0, 2.0, 3.0], quat_y(np.pi / 2)])
     np.testing.assert_allclose(transform(np.array([[0, 0, 1.0]]), pose), [[2.0, 2.0, 3.0]], atol=1e-12)
+
+
+def test_shape_frame_inverts_the_pose():
+    rng = np.random.default_rng(0)
+    local = rng.normal(size=(20, 3))
+    pose = np.concatenate([[0.3, -0.2, 0.5], quat_y(0.7)])
+    assert np.allclose(to_shape_frame(transform(local, pose), pose), local)
+
+
+def test_inside_boxes_depth_keeps_a_skin_of_the_walls_outside():
+    # Sizes exact in binary, so that the face test is exact: +x wall x in [0.25, 0.5].
+    boxes = open_container_boxes((0.5, 0.5, 0.5), 0.25)
+    pose = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    pts = np.array([[0.375, 0.0, 0.0],                           # mid-wall
+                    [0.26, 0.0, 0.0],                            # 1 cm into the wall
+                    [0.25, 0.0, 0.0],                            # on its inner face
+                    [0.0, 0.0, 0.0]])                            # the hollow
+    assert inside_boxes(pts, boxes, pose).tolist() == [True, True, True, False]
+    assert inside_boxes(pts, boxes, pose, depth=0.05).tolist() == [True, False, False, False]
+    tilted = np.concatenate([[1.0, 2.0, 0.5], quat_y(np.pi / 2)])
+    assert inside_boxes(transform(pts[[0, 1, 3]], tilted), boxes, tilted).tolist() == [True, True, False]
 
 
 def test_pour_stays_in_the_arm_range_and_is_reproducible():

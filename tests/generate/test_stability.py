@@ -65,3 +65,15 @@ def test_particles_inside_container_walls_count_as_a_leak():
     r = check(p, walls=[(boxes, pose)])
     assert not r.ok and "inside container walls" in r.reason
     assert check(resting(), walls=[(boxes, pose)]).ok
+
+
+def test_liquid_sunk_less_than_a_particle_into_a_wall_is_no_leak():
+    # Resting SPH liquid sinks about half a particle (here 0.01 m) into the wall it rests
+    # against; only matter one particle size deep counts as inside.
+    boxes = open_container_boxes((0.2, 0.2, 0.2), 0.04)
+    pose = np.tile([0, 0, 0.2, 1, 0, 0, 0], (10, 1)).astype(float)
+    p = resting()
+    p[:, :20] = [0.105, 0.0, 0.2]  # half a particle into the +x wall (inner face x = 0.1)
+    assert check(p, walls=[(boxes, pose)]).ok
+    p[:, :20] = [0.115, 0.0, 0.2]  # one and a half particles into it
+    assert not check(p, walls=[(boxes, pose)]).ok

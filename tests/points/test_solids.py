@@ -9,7 +9,8 @@ from intphys.generate.geometry import open_container_boxes, quat_to_matrix, quat
 from intphys.generate.scenes import particle_size
 from intphys.perception.views import SourceViews
 from intphys.points.extract import Projection
-from intphys.points.solids import inside_boxes, shape_boxes, solid_masks
+from intphys.generate.geometry import inside_boxes
+from intphys.points.solids import shape_boxes, solid_masks
 from intphys.shared.cameras import camera_centres
 
 from .test_extract import RES, SphereField, extractor, rig, sphere_masks
