@@ -18,5 +18,6 @@ fluid_cube_shake:
 granular_push:
   ours: {results: paper_table_granular_push_10_trajectories, setting: scale.trajectories_per_setting=10, method: learned}
   gt_particles: {results: paper_table_granular_push_10_trajectories, setting: dynamics.max_steps=3360 scale.trajectories_per_setting=10}
+  gns: {results: paper_table_granular_push_10_trajectories, setting: scale.trajectories_per_setting=10}
   gns_inferred: {results: paper_table_granular_push_10_trajectories, setting: scale.trajectories_per_setting=10}
   nerf_dy: {results: paper_table_granular_push_10_trajectories_nerf_dy, setting: scale.trajectories_per_setting=10}
