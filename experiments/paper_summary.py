@@ -2,6 +2,7 @@
 collected folders under ``experiments/results/``.
 
     python -m experiments.paper_summary [--sources experiments/paper_table_sources.yaml] [--out DIR]
+                                        [--readme experiments/README.md]
 
 The methods of ``paper_table`` were run and collected at different times, some on more
 than one dataset or setting, so one collected folder does not hold the table. The sources
@@ -12,7 +13,8 @@ copy-last from the same start (the inferred cloud, or the simulator's particles 
 baselines trained on them), the floor every model has to beat. The ratio of the two late
 Chamfers is taken per seed, then averaged, so a seed with an easier dataset or start does
 not weigh more. Writes ``table.md``, ``table.csv`` and ``late_chamfer_ratio.png`` under
-``--out`` (default ``experiments/results/paper_table_summary``).
+``--out`` (default ``experiments/results/paper_table_summary``) and, with ``--readme
+experiments/README.md``, the table into that file's marked block.
 
 Glossary: a *source* is one (scene, method) entry of the sources file; a *pair* one
 job's method row and its copy-last row for one split.
@@ -182,11 +184,33 @@ def ratio_plot(groups: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+README = HERE / "README.md"
+BEGIN, END = "<!-- paper_summary: begin -->", "<!-- paper_summary: end -->"
+
+
+def readme_block(text: str) -> str:
+    """The table between the markers of experiments/README.md (the markers are an error
+    to miss: the README's glance table would go stale unseen)."""
+    if BEGIN not in text or END not in text:
+        raise ValueError(f"no '{BEGIN}' ... '{END}' block in the README")
+    return text.split(BEGIN, 1)[1].split(END, 1)[0].strip("\n")
+
+
+def write_readme_block(path: Path, table: str) -> None:
+    """Replace the table between the markers of ``path`` with ``table``."""
+    text = path.read_text()
+    readme_block(text)                                       # the markers are there
+    head, rest = text.split(BEGIN, 1)
+    path.write_text(f"{head}{BEGIN}\n{table}\n{END}{rest.split(END, 1)[1]}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sources", type=Path, default=DEFAULT_SOURCES)
     ap.add_argument("--results", type=Path, default=HERE / "results", help="folder of the collected folders")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--readme", type=Path, default=None,
+                    help=f"also write the table into this file's '{BEGIN}' block (experiments/README.md)")
     args = ap.parse_args(argv)
     groups = summary_rows(load_sources(args.sources), args.results)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -194,6 +218,8 @@ def main(argv=None) -> None:
     (args.out / "table.md").write_text(table + "\n")
     write_csv(args.out / "table.csv", groups)
     ratio_plot(groups, args.out / "late_chamfer_ratio.png")
+    if args.readme is not None:
+        write_readme_block(args.readme, table)
     print(table)
     print(f"wrote {args.out / 'table.md'}, table.csv, late_chamfer_ratio.png")
 

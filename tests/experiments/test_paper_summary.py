@@ -11,9 +11,11 @@ from experiments.paper_summary import (
     DEFAULT_OUT,
     DEFAULT_SOURCES,
     HERE,
+    README,
     load_sources,
     main,
     markdown,
+    readme_block,
     summary_rows,
 )
 
@@ -71,10 +73,15 @@ def test_ratios_are_taken_per_seed_then_averaged(results):
     assert "| granular_push | gt_particles | test | 1 (0) | 0.0100 | 0.0200 (particles) | 0.50 |" in table
 
 
-def test_writes_table_csv_and_plot(results, capsys):
+def test_writes_table_csv_plot_and_the_readme_block(results, capsys):
     root, sources = results
     out = root / "summary"
-    main(["--sources", str(sources), "--results", str(root), "--out", str(out)])
+    readme = root / "README.md"
+    readme.write_text("intro\n<!-- paper_summary: begin -->\nold table\n<!-- paper_summary: end -->\nrest\n")
+    main(["--sources", str(sources), "--results", str(root), "--out", str(out), "--readme", str(readme)])
+    text = readme.read_text()
+    assert text.startswith("intro\n") and text.endswith("rest\n") and "old table" not in text
+    assert readme_block(text) == (out / "table.md").read_text().strip("\n")
     assert (out / "table.md").read_text().count("| granular_push |") == 2
     with open(out / "table.csv") as fh:
         assert [r["method"] for r in csv.DictReader(fh)] == ["ours", "gt_particles"]
@@ -114,3 +121,9 @@ def test_the_committed_summary_is_what_the_committed_results_give():
     assert {g["scenario"] for g in groups} == {"fluid_pour", "fluid_cube_shake", "granular_push"}
     assert all(g["split"] in ("test", "extrapolate") for g in groups)
     assert (DEFAULT_OUT / "table.md").read_text() == markdown(groups) + "\n"
+    assert readme_block(README.read_text()) == markdown(groups)
+
+
+def test_a_readme_without_the_markers_is_an_error():
+    with pytest.raises(ValueError, match="paper_summary: begin"):
+        readme_block("no table here")
