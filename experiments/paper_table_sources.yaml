@@ -14,6 +14,7 @@ fluid_cube_shake:
   ours: {results: paper_table_fluid_cube_shake, method: learned}
   gt_particles: {results: fcs_oracle_2026-12-19}                        # retrained 2026-12-19, the same configuration
   gns: {results: paper_table_fluid_cube_shake}
+  gns_inferred: {results: paper_table_fluid_cube_shake_gns_inferred}
   nerf_dy: {results: paper_table_fluid_cube_shake_nerf_dy}
 granular_push:
   ours: {results: paper_table_granular_push_10_trajectories, setting: scale.trajectories_per_setting=10, method: learned}
