@@ -8,7 +8,7 @@ fluid_pour:
   ours: {results: fp_gradient_clip_2026-12-24, method: learned}          # with the gradient clip (the default since 2026-12-24)
   gt_particles: {results: paper_table_fluid_pour}
   gns: {results: paper_table_fluid_pour}
-  gns_inferred: {results: paper_table_fluid_pour_gns_inferred}
+  gns_inferred: {results: paper_table_fluid_pour_gns_inferred_clip}                 # with the gradient clip it inherits
   nerf_dy: {results: paper_table_fluid_pour_nerf_dy}
 fluid_cube_shake:
   ours: {results: paper_table_fluid_cube_shake, method: learned}
