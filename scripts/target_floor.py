@@ -47,7 +47,7 @@ def floor_shares(points: np.ndarray, pose: np.ndarray, inner: np.ndarray) -> Flo
     """points (K, 3) of fluid; pose (7,) of the target; inner (3,) its inner size (m)."""
     if len(points) == 0:
         return FloorShares(np.nan, np.nan, np.nan)
-    local = to_shape_frame(points, pose)                                     # the target's frame, centre at 0
+    local = to_shape_frame(points, pose)                                # the target's frame, centre at 0
     over = (np.abs(local[:, :2]) <= inner[:2] / 2).all(axis=1)
     below = local[:, 2] < -inner[2] / 2
     inside = over & (np.abs(local[:, 2]) <= inner[2] / 2)
