@@ -32,7 +32,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import yaml  # noqa: E402
 
-from experiments.collect import _mean_std, write_csv  # noqa: E402
+from experiments.collect import _mean_std, _pm, write_csv  # noqa: E402
 from experiments.results_table import SPLIT_ORDER  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -106,10 +106,12 @@ def summary_rows(sources: dict[str, dict[str, dict]], results_dir: Path) -> list
     """One row per scene, method and split: means and sample stds over the seeds of the
     late Chamfer, copy-last's from the same start, their per-seed ratio, the motion ratio
     per material, the scene quantities' last-frame error and the run time per step."""
-    out = []
+    out, jobs_files = [], {}                     # one read per jobs file: several methods share one
     for scene, methods in sources.items():
         for label, src in methods.items():
-            rows = read_jobs(results_dir / src["results"] / "jobs.csv")
+            if src["results"] not in jobs_files:
+                jobs_files[src["results"]] = read_jobs(results_dir / src["results"] / "jobs.csv")
+            rows = jobs_files[src["results"]]
             by_split: dict[str, list[tuple[dict, dict]]] = {}
             for r, c in pairs(rows, scene, src["method"], src["setting"]):
                 by_split.setdefault(r["split"], []).append((r, c))
@@ -131,13 +133,6 @@ def summary_rows(sources: dict[str, dict[str, dict]], results_dir: Path) -> list
                 g["time_per_step_s"], _ = _mean_std([r.get("time_per_step_s") for r, _ in ps])
                 out.append(g)
     return out
-
-
-def _pm(g: dict, key: str, fmt: str) -> str:
-    mean, std = g.get(key), g.get(f"{key}_std")
-    if mean is None:
-        return "-"
-    return format(mean, fmt) + ("" if g["n"] < 2 or std is None else f" ± {format(std, fmt)}")
 
 
 def markdown(groups: list[dict]) -> str:
