@@ -11,7 +11,7 @@ fluid_pour:
   gns_inferred: {results: paper_table_fluid_pour_gns_inferred_clip}                 # with the gradient clip it inherits
   nerf_dy: {results: paper_table_fluid_pour_nerf_dy}
 fluid_cube_shake:
-  ours: {results: paper_table_fluid_cube_shake, method: learned}
+  ours: {results: delta_ablation_fluid_cube_shake, setting: ablation=none, method: learned}  # 2026-12-24, the clouds gns_inferred's rows use
   gt_particles: {results: fcs_oracle_2026-12-19}                        # retrained 2026-12-19, the same configuration
   gns: {results: paper_table_fluid_cube_shake}
   gns_inferred: {results: paper_table_fluid_cube_shake_gns_inferred}
