@@ -44,6 +44,9 @@ def error_curves(curves: dict[str, np.ndarray], ylabel: str, title: str, path: P
     return _to_array(fig)
 
 
+KEYED_ABOVE = 6     # more points than this: numbered, their labels listed beside the axes
+
+
 def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: float | None = None,
                      ylabel: str = "Chamfer distance to simulator particles (m)",
                      reference: tuple[str, float] | None = None) -> np.ndarray:
@@ -53,10 +56,15 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
     from low to high) and baseline (the error of copy-last from the same start, drawn as
     an open grey marker at the same time, joined to the point: settings whose start
     clouds differ each have their own floor). ``reference``: (label, error) drawn as a
-    dashed horizontal line (copy-last's error where all points share it, say)."""
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    dashed horizontal line (copy-last's error where all points share it, say).
+
+    Up to ``KEYED_ABOVE`` points carry their label; with more (a sweep's settings, whose
+    labels would overlap) each point carries its number and the labels are listed, by
+    number, to the right of the axes."""
+    keyed = len(points) > KEYED_ABOVE
+    fig, ax = plt.subplots(figsize=(10 if keyed else 6, 4), dpi=100)
     baseline_labelled = False
-    for p in points:
+    for number, p in enumerate(points, start=1):
         t = max(p["time_s"], 1e-7)
         if p.get("baseline") is not None:
             ax.plot([t, t], [p["error"], p["baseline"]], color="grey", ls=":", lw=0.8)
@@ -68,7 +76,8 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
                         capsize=3)
         else:
             ax.scatter([t], [p["error"]], s=36)
-        ax.annotate(p["label"], (t, p["error"]), fontsize=7, xytext=(4, 3), textcoords="offset points")
+        ax.annotate(str(number) if keyed else p["label"], (t, p["error"]), fontsize=7, xytext=(4, 3),
+                    textcoords="offset points")
     if engine_time:
         ax.axvline(engine_time, color="grey", ls="--", lw=1)
         ax.text(engine_time, ax.get_ylim()[1], " physics engine", fontsize=7, va="top", color="grey")
@@ -85,7 +94,12 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
+    if keyed:
+        key = "\n".join(f"{n}: {p['label']}" for n, p in enumerate(points, start=1))
+        ax.text(1.03, 1.0, key, transform=ax.transAxes, fontsize=7, va="top", ha="left", family="monospace")
+        fig.subplots_adjust(left=0.1, right=0.58, bottom=0.14, top=0.91)   # the axes as wide as unkeyed
+    else:
+        fig.tight_layout()
     fig.savefig(path)
     return _to_array(fig)
 
