@@ -80,7 +80,7 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
                     textcoords="offset points")
     if engine_time:
         ax.axvline(engine_time, color="grey", ls="--", lw=1)
-        ax.text(engine_time, ax.get_ylim()[1], " physics engine", fontsize=7, va="top", color="grey")
+        ax.text(engine_time, ax.get_ylim()[1], "physics engine ", fontsize=7, va="top", ha="right", color="grey")
     if reference is not None:
         ax.axhline(reference[1], color="grey", ls="--", lw=1)
         ax.text(ax.get_xlim()[0], reference[1], f" {reference[0]}", fontsize=7, va="bottom", color="grey")
