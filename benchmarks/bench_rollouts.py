@@ -2,7 +2,7 @@
 alone, next to the error its evaluation measured.
 
     python -m benchmarks.bench_rollouts multirun/delta_ablation/small/<time> [more folders or job folders]
-        [--split test] [--episodes 2] [--repeats 5] [--threads 1] [--out DIR]
+        [--split test] [--episodes 2] [--repeats 5] [--rounds 3] [--threads 1] [--out DIR]
 
 A multirun's evaluations time their rollouts while other jobs share the machine, so their
 "s / step" says as much about the neighbours as about the model. This benchmark reloads
@@ -10,10 +10,12 @@ each finished job's model (``<job>/.hydra/config.yaml``: the same cache keys), r
 out on the first ``--episodes`` episodes of ``--split`` from the evaluation's own start
 clouds, ``--repeats`` times each after one warm-up, and prints per job: its setting, the
 median time per model step (graph build, features and network: the whole rollout divided
-by its steps), the ratio to the first job's (the baseline, measured in the same process),
-and the late Chamfer and motion ratio of the job's ``eval/metrics.json``. Jobs are
-timed in turn, on one thread by default (what the evaluation gives each job on a busy
-machine; ``--threads`` to change it). The load average is printed with the table.
+by its steps), the lowest and highest of its rounds' medians, the ratio to the first
+job's (the baseline, measured in the same process), and the late Chamfer and motion
+ratio of the job's ``eval/metrics.json``. Jobs are timed in turn, ``--rounds`` times
+(each round starting one job later: ``time_jobs``), on one thread by default (what the
+evaluation gives each job on a busy machine; ``--threads`` to change it). The load
+average is printed with the table.
 
 With ``--out DIR`` it also writes ``rollout_times.csv`` (one row per job) and, per scene,
 ``error_vs_time_<scenario>.png``: late Chamfer against time per step, one point per setting
@@ -62,24 +64,52 @@ def job_config(job: Path):
     return cfg
 
 
-def time_job(job: Path, split: str, episodes: int, repeats: int) -> dict:
-    """Median seconds per model step of the job's ``learned`` rollouts (module docstring)."""
+def prepare_job(job: Path, split: str, episodes: int) -> list[tuple]:
+    """The job's ``learned`` rollout and its arguments on the first ``episodes`` episodes of
+    ``split`` that have a start cloud, each rolled out once (warm-up: kernels compile per
+    row count): a list of (rollout, args, horizon)."""
     st, _ = eval_setup(job_config(job))
     rollout = st.methods["learned"]
-    per_step = []
+    prepared = []
     for path in st.index.episode_paths(split)[:episodes]:
         start = episode_start(st, path)
         if start is None:
             continue
         args = (start.model, start.points, start.class_id, start.shapes, start.horizon)
-        rollout(*args)                                  # warm-up: kernels compile per row count
+        rollout(*args)
+        prepared.append((rollout, args, start.horizon))
+    if not prepared:
+        raise SystemExit(f"{job}: no episode of split {split!r} has a start cloud")
+    return prepared
+
+
+def time_round(prepared: list[tuple], repeats: int) -> list[float]:
+    """Seconds per model step of ``repeats`` rollouts of each prepared episode."""
+    per_step = []
+    for rollout, args, horizon in prepared:
         for _ in range(repeats):
             t0 = time.perf_counter()
             rollout(*args)
-            per_step.append((time.perf_counter() - t0) / start.horizon)
-    if not per_step:
-        raise SystemExit(f"{job}: no episode of split {split!r} has a start cloud")
-    return {"step_s": statistics.median(per_step), "rollouts": len(per_step)}
+            per_step.append((time.perf_counter() - t0) / horizon)
+    return per_step
+
+
+def time_jobs(prepared: list[list[tuple]], repeats: int, rounds: int) -> list[dict]:
+    """Per job: the median seconds per step over all its rollouts and the lowest and highest
+    of its per-round medians. The jobs are timed in turn, ``rounds`` times, each round
+    starting one job later, so that a slow spell of the machine (these 2-core machines
+    drift by up to a third over a minute) is spread over every job instead of landing on
+    whichever came first."""
+    times: list[list[float]] = [[] for _ in prepared]
+    round_medians: list[list[float]] = [[] for _ in prepared]
+    n = len(prepared)
+    for r in range(rounds):
+        for i in [(r + k) % n for k in range(n)]:
+            t = time_round(prepared[i], repeats)
+            times[i] += t
+            round_medians[i].append(statistics.median(t))
+    return [{"step_s": statistics.median(t), "rollouts": len(t), "step_s_low": min(m), "step_s_high": max(m)}
+            for t, m in zip(times, round_medians)]
 
 
 def job_errors(job: Path, split: str) -> dict:
@@ -106,10 +136,11 @@ def write_outputs(rows: list[dict], out: Path, split: str) -> list[Path]:
     written = [out / "rollout_times.csv"]
     with open(written[0], "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["job", "scenario", "setting", "seed", "split", "step_s", "rollouts", "late_chamfer",
-                    "copy_last_late_chamfer", "motion_ratio"])
+        w.writerow(["job", "scenario", "setting", "seed", "split", "step_s", "step_s_low", "step_s_high", "rollouts",
+                    "late_chamfer", "copy_last_late_chamfer", "motion_ratio"])
         for r in rows:
-            w.writerow([r["job"], r["scenario"], r["setting"], r["seed"], split, f"{r['step_s']:.6f}", r["rollouts"],
+            w.writerow([r["job"], r["scenario"], r["setting"], r["seed"], split, f"{r['step_s']:.6f}",
+                        f"{r.get('step_s_low', r['step_s']):.6f}", f"{r.get('step_s_high', r['step_s']):.6f}", r["rollouts"],
                         r["late_chamfer"], r["copy_last_late_chamfer"],
                         " ".join(f"{k}={v:.3f}" for k, v in r["motion_ratio"].items())])
     groups = by_setting(rows)
@@ -158,13 +189,13 @@ def error_vs_time_plot(settings: dict[str, list[dict]], title: str, split: str, 
 
 def table(rows: list[dict]) -> str:
     base = rows[0]["step_s"]
-    lines = ["| job | setting | late Chamfer (m) | motion ratio | s / step (median) | x first |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| job | setting | late Chamfer (m) | motion ratio | s / step (median) | rounds' medians | x first |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         late = "-" if r["late_chamfer"] is None else f"{r['late_chamfer']:.4f}"
         motion = ", ".join(f"{k} {v:.2f}" for k, v in r["motion_ratio"].items()) or "-"
         lines.append(f"| {r['job']} | {r['setting']} seed={r['seed']} | {late} | {motion} | {r['step_s']:.4f} | "
-                     f"{r['step_s'] / base:.2f} |")
+                     f"{r['step_s_low']:.4f}..{r['step_s_high']:.4f} | {r['step_s'] / base:.2f} |")
     return "\n".join(lines)
 
 
@@ -173,7 +204,8 @@ def main(argv=None) -> None:
     ap.add_argument("folders", type=Path, nargs="+", help="multirun folders or job folders")
     ap.add_argument("--split", default="test")
     ap.add_argument("--episodes", type=int, default=2)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5, help="rollouts per episode and round")
+    ap.add_argument("--rounds", type=int, default=3, help="times every job is timed, in turn")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None, help="also write rollout_times.csv and the figures here")
     args = ap.parse_args(argv)
@@ -181,15 +213,15 @@ def main(argv=None) -> None:
     jobs = job_folders(args.folders)
     if not jobs:
         raise SystemExit("no finished jobs (<job>/eval/metrics.json) in " + " ".join(map(str, args.folders)))
+    timed = time_jobs([prepare_job(job, args.split, args.episodes) for job in jobs], args.repeats, args.rounds)
     rows = []
-    for job in jobs:
+    for job, t in zip(jobs, timed):
         parsed = job_overrides(job)
-        seed = parsed.get("seed", "0")
-        rows.append({"job": f"{job.parent.name}/{job.name}", "setting": setting_label(parsed), "seed": seed,
-                     **time_job(job, args.split, args.episodes, args.repeats), **job_errors(job, args.split)})
+        rows.append({"job": f"{job.parent.name}/{job.name}", "setting": setting_label(parsed),
+                     "seed": parsed.get("seed", "0"), **t, **job_errors(job, args.split)})
     print(table(rows))
-    print(f"\n{args.split} split, {args.episodes} episodes x {args.repeats} rollouts per job, "
-          f"{args.threads} thread(s); load average {os.getloadavg()[0]:.2f}")
+    print(f"\n{args.split} split, {args.episodes} episodes x {args.repeats} rollouts per job and round, "
+          f"{args.rounds} rounds, {args.threads} thread(s); load average {os.getloadavg()[0]:.2f}")
     if args.out is not None:
         print("wrote " + ", ".join(map(str, write_outputs(rows, args.out, args.split))))
 

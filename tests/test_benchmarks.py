@@ -105,3 +105,22 @@ def test_error_vs_time_keeps_each_settings_own_copy_last_when_the_starts_differ(
     points, reference = bench_rollouts.setting_points(differ)
     assert reference is None and [p["baseline"] for p in points] == [0.0946, 0.1300]
     assert [p["label"] for p in points] == ["grid=0.6 (n=1)", "grid=0.4 (n=1)"]
+
+
+def test_rollout_timing_rounds_rotate_the_order_and_pool_the_medians(monkeypatch):
+    """``time_jobs``: every job is timed once per round, each round starting one job later;
+    a job's time is the median over all its rollouts, its range the rounds' medians."""
+    from benchmarks import bench_rollouts
+
+    order = []
+    seconds = {"a": iter([1.0, 2.0]), "b": iter([3.0, 3.0])}      # per round: job a 1 s then 2 s, job b 3 s
+
+    def fake_round(prepared, repeats):
+        order.append(prepared)
+        return [next(seconds[prepared])] * repeats
+
+    monkeypatch.setattr(bench_rollouts, "time_round", fake_round)
+    out = bench_rollouts.time_jobs(["a", "b"], repeats=2, rounds=2)
+    assert order == ["a", "b", "b", "a"]
+    assert out[0] == {"step_s": 1.5, "rollouts": 4, "step_s_low": 1.0, "step_s_high": 2.0}
+    assert out[1]["step_s"] == 3.0 and out[1]["rollouts"] == 4
