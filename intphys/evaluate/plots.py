@@ -62,7 +62,7 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
     labels would overlap) each point carries its number and the labels are listed, by
     number, to the right of the axes."""
     keyed = len(points) > KEYED_ABOVE
-    fig, ax = plt.subplots(figsize=(10 if keyed else 6, 4), dpi=100)
+    fig, ax = plt.subplots(figsize=(12 if keyed else 6, 4), dpi=100)
     baseline_labelled = False
     for number, p in enumerate(points, start=1):
         t = max(p["time_s"], 1e-7)
@@ -96,8 +96,8 @@ def error_vs_runtime(points: list[dict], title: str, path: Path, engine_time: fl
     ax.grid(alpha=0.3, which="both")
     if keyed:
         key = "\n".join(f"{n}: {p['label']}" for n, p in enumerate(points, start=1))
-        ax.text(1.03, 1.0, key, transform=ax.transAxes, fontsize=7, va="top", ha="left", family="monospace")
-        fig.subplots_adjust(left=0.1, right=0.58, bottom=0.14, top=0.91)   # the axes as wide as unkeyed
+        ax.text(1.03, 1.0, key, transform=ax.transAxes, fontsize=6.5, va="top", ha="left", family="monospace")
+        fig.subplots_adjust(left=0.085, right=0.5, bottom=0.2, top=0.91)   # the axes about as wide as unkeyed
     else:
         fig.tight_layout()
     fig.savefig(path)

@@ -20,6 +20,6 @@ def test_many_points_are_numbered_with_a_key_beside_the_axes(tmp_path):
     holds the key's text (dark pixels), which the narrow figure has no room for."""
     img = plots.error_vs_runtime(_points(plots.KEYED_ABOVE + 4), "t", tmp_path / "many.png",
                                  reference=("copy-last", 0.07))
-    assert img.shape == (400, 1000, 3)
-    key_strip = img[:, 600:, :]
+    assert img.shape == (400, 1200, 3)
+    key_strip = img[:, 640:, :]
     assert (key_strip.min(axis=2) < 100).sum() > 500     # the key's ten lines of text
