@@ -140,7 +140,7 @@ def write_outputs(rows: list[dict], out: Path, split: str) -> list[Path]:
                     "late_chamfer", "copy_last_late_chamfer", "motion_ratio"])
         for r in rows:
             w.writerow([r["job"], r["scenario"], r["setting"], r["seed"], split, f"{r['step_s']:.6f}",
-                        f"{r.get('step_s_low', r['step_s']):.6f}", f"{r.get('step_s_high', r['step_s']):.6f}", r["rollouts"],
+                        f"{r['step_s_low']:.6f}", f"{r['step_s_high']:.6f}", r["rollouts"],
                         r["late_chamfer"], r["copy_last_late_chamfer"],
                         " ".join(f"{k}={v:.3f}" for k, v in r["motion_ratio"].items())])
     groups = by_setting(rows)

@@ -1,9 +1,12 @@
 """Collect a Hydra multirun into its tables and plots: mean +- std over seeds.
 
     python -m experiments.collect multirun/paper_table/small/2026-12-16_10-00-00 [more folders] [--out DIR]
+    python -m experiments.collect <new multirun folder> --jobs <an earlier jobs.csv> --out DIR
 
 Several folders (parts of one sweep run as separate multiruns, e.g. one per ablation on
-different machines) are collected into one table.
+different machines) are collected into one table. ``--jobs`` adds the rows of a
+``jobs.csv`` this command wrote before, where the job folders themselves are gone or on
+another machine (more seeds of a setting collected earlier, say).
 
 Reads every finished job's ``eval/metrics.json`` and ``.hydra/overrides.yaml``. Jobs that
 differ only in ``seed`` are one group; each (group, method, split) row gives the mean and
@@ -84,19 +87,50 @@ def setting_label(overrides: dict) -> str:
         or "default"
 
 
+# From this many settings on, a key's majority value is left out of the plots' labels
+# (``short_settings``): a sweep that changes one knob at a time around a base then reads
+# "steps=3", not four key=value pairs a bar.
+BASE_VALUES_DROPPED_FROM = 5
+
+
 def short_settings(settings: list[str]) -> dict[str, str]:
     """Each setting label -> the part that tells it from the others in ``settings``, for
     plots: the key=value pairs all of them share are dropped, and keys keep their last
     dotted part (``dynamics.network.steps=2`` -> ``steps=2``) unless two would then read
-    the same. 'default' stays 'default'; a setting left with nothing is ''."""
+    the same. With ``BASE_VALUES_DROPPED_FROM`` settings or more, a pair whose value more
+    than half of the settings share (the sweep's base value of that key) is dropped too,
+    and the setting left with nothing, the base itself, keeps its pairs. 'default' stays
+    'default'; a setting left with nothing is ''."""
     pairs = {s: dict(p.split("=", 1) for p in s.split()) if s != "default" else {} for s in settings}
     common = set.intersection(*(set(p.items()) for p in pairs.values())) if pairs else set()
     keys = {k for p in pairs.values() for k in p}
     short = {k: k.rsplit(".", 1)[-1] for k in keys}
     if len(set(short.values())) < len(keys):
         short = {k: k for k in keys}
-    return {s: "default" if s == "default" else
-            " ".join(f"{short[k]}={v}" for k, v in p.items() if (k, v) not in common) for s, p in pairs.items()}
+
+    def label(p: dict, dropped: set) -> str:
+        return " ".join(f"{short[k]}={v}" for k, v in p.items() if (k, v) not in common and (k, v) not in dropped)
+
+    labels = {s: "default" if s == "default" else label(p, set()) for s, p in pairs.items()}
+    base = _majority_pairs(list(pairs.values())) - common if len(pairs) >= BASE_VALUES_DROPPED_FROM else set()
+    if base:
+        shorter = {s: "default" if s == "default" else label(p, base) or labels[s] for s, p in pairs.items()}
+        if len(set(shorter.values())) == len(shorter):     # still one label a setting
+            labels = shorter
+    return labels
+
+
+def _majority_pairs(pairs: list[dict]) -> set[tuple[str, str]]:
+    """The (key, value) pairs that more than half of ``pairs`` hold, for keys every one
+    of them sets (a key some settings lack has no base value to leave out)."""
+    keys = set.intersection(*(set(p) for p in pairs)) if pairs else set()
+    out = set()
+    for k in keys:
+        values = [p[k] for p in pairs]
+        top = max(set(values), key=values.count)
+        if values.count(top) * 2 > len(values):
+            out.add((k, top))
+    return out
 
 
 def job_rows(jobs: list[dict]) -> list[dict]:
@@ -116,8 +150,22 @@ def job_rows(jobs: list[dict]) -> list[dict]:
             if r.get("particle_error") is not None:
                 flat["particle_error"] = r["particle_error"]
             flat["engine_per_frame_s"] = (m.get("timings") or {}).get("engine_per_frame_s")
+            flat.update(validation_columns(m.get("validation"), r["method"]))
             out.append(flat)
     return out
+
+
+def validation_columns(validation: dict | None, method: str) -> dict:
+    """A job's validation score (``metrics.json``'s ``validation``: the mean of the last
+    epochs of its training curve) as row columns: the model's late Chamfer and motion
+    ratio on a learned row, copy-last's late Chamfer on the same episodes on a copy-last
+    row. The same on the job's test and extrapolate rows: validation is one split of its
+    own. Nothing where the job has none (evaluations before 2026-12-24, NeRF-dy)."""
+    if not validation:
+        return {}
+    if method.startswith("copy_last"):
+        return {"val_late_chamfer": validation["copy_last_late_chamfer"]}
+    return {"val_late_chamfer": validation["late_chamfer"], "val_motion_ratio": validation["motion_ratio"]}
 
 
 def _mean_std(values: list[float]) -> tuple[float | None, float | None]:
@@ -144,6 +192,31 @@ def unique_copy_last(rows: list[dict]) -> list[dict]:
     return out
 
 
+def once_per_seed(rows: list[dict]) -> list[dict]:
+    """``rows`` with each (scene, setting, method, split, seed) once: the same job collected
+    twice (its folder and an earlier ``jobs.csv``, or a re-run sweep that found it
+    finished) would count one seed twice in the mean and ``n``. A repeat with the same
+    late Chamfer is dropped, with a note; one with other numbers is two different models
+    under one name, an error that names both jobs."""
+    seen: dict[tuple, dict] = {}
+    out = []
+    for r in rows:
+        if r["method"].startswith("copy_last"):
+            out.append(r)                      # unique_copy_last counts these once
+            continue
+        key = (r["scenario"], r["setting"], r["method"], r["split"], r["seed"])
+        if key not in seen:
+            seen[key] = r
+            out.append(r)
+        elif seen[key]["late_chamfer"] == r["late_chamfer"]:
+            print(f"note: job {r['job']} repeats job {seen[key]['job']} ({r['method']}, {r['split']}, seed "
+                  f"{r['seed']}): counted once")
+        else:
+            raise SystemExit(f"jobs {seen[key]['job']} and {r['job']} are both {r['setting']!r} seed {r['seed']} "
+                             f"({r['method']}, {r['split']}) with different results: collect one of them")
+    return out
+
+
 def group_rows(rows: list[dict]) -> list[dict]:
     """Rows of the same scene, setting, method and split averaged over their seeds (a
     copy-last row repeated by another method of the same seed counted once): each metric
@@ -158,6 +231,9 @@ def group_rows(rows: list[dict]) -> list[dict]:
              "n": len(rs), "seeds": " ".join(str(r["seed"]) for r in rs)}
         for k in dict.fromkeys(k for r in rs for k in r if k not in skip):
             g[k], g[f"{k}_std"] = _mean_std([r.get(k) for r in rs])
+            counted = sum(r.get(k) is not None for r in rs)
+            if 0 < counted < len(rs):          # some seeds lack it: say over how many the mean is
+                g[f"{k}_n"] = counted
         out.append(g)
     scenes = list(dict.fromkeys(g["scenario"] for g in out))
     return sorted(out, key=lambda g: (scenes.index(g["scenario"]), g["setting"], g["method"].startswith("copy_last"),
@@ -169,10 +245,13 @@ def _split_rank(split: str) -> int:
 
 
 def _pm(g: dict, key: str, fmt: str = ".4f") -> str:
+    """Mean ± std of ``key`` over the group's seeds, "(n=k)" after it where only k have it."""
     mean, std = g.get(key), g.get(f"{key}_std")
     if mean is None:
         return "-"
-    return format(mean, fmt) + ("" if g["n"] < 2 else f" ± {format(std, fmt)}")
+    n = g.get(f"{key}_n", g["n"])
+    return (format(mean, fmt) + ("" if n < 2 else f" ± {format(std, fmt)}")
+            + (f" (n={n})" if f"{key}_n" in g else ""))
 
 
 def markdown(groups: list[dict]) -> str:
@@ -180,14 +259,17 @@ def markdown(groups: list[dict]) -> str:
     quants = sorted({k for g in groups for k in g if k.endswith("_last_error")})
     # The per-particle error exists only where a method has correspondence: a column when any has.
     particle = any(g.get("particle_error") is not None for g in groups)
+    validation = any(g.get("val_late_chamfer") is not None for g in groups)
     head = ["scene", "setting", "method", "split", "n", "Chamfer", "late Chamfer",
             *[f"motion {k.split('.', 1)[1]}" for k in motion], *[k.replace("_last_error", "") for k in quants],
-            *(["per-particle error"] if particle else []), "s / step"]
+            *(["per-particle error"] if particle else []),
+            *(["validation late Chamfer", "validation motion"] if validation else []), "s / step"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for g in groups:
         cells = [g["scenario"], g["setting"], g["method"], g["split"], str(g["n"]), _pm(g, "chamfer"),
                  _pm(g, "late_chamfer"), *[_pm(g, k, ".2f") for k in motion], *[_pm(g, k, ".3f") for k in quants],
                  *([_pm(g, "particle_error")] if particle else []),
+                 *([_pm(g, "val_late_chamfer"), _pm(g, "val_motion_ratio", ".2f")] if validation else []),
                  "-" if g.get("time_per_step_s") is None or g["method"].startswith("copy_last")
                  else format(g["time_per_step_s"], ".4f")]
         lines.append("| " + " | ".join(cells) + " |")
@@ -266,6 +348,36 @@ def motion_ratio_plot(groups: list[dict], scenario: str, path: Path) -> bool:
     return True
 
 
+# jobs.csv columns that are text; every other column is a number (empty: none).
+TEXT_COLUMNS = ("job", "scenario", "setting", "method", "split")
+
+
+def read_jobs_csv(path: Path) -> list[dict]:
+    """The rows of a ``jobs.csv`` this module wrote, as ``job_rows`` gives them: numbers
+    as floats (the seed an int), empty cells as None. A file that is not such a table
+    (no ``setting`` or ``late_chamfer`` column) is named in the error."""
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        missing = {"job", "scenario", "setting", "method", "split", "seed", "late_chamfer"} - set(reader.fieldnames or [])
+        if missing:
+            raise SystemExit(f"{path}: not a jobs.csv of experiments.collect (no column {', '.join(sorted(missing))})")
+        rows = []
+        for r in reader:
+            row = {}
+            for k, v in r.items():
+                if k in TEXT_COLUMNS:
+                    row[k] = v
+                elif v in ("", None):
+                    row[k] = None
+                else:
+                    try:
+                        row[k] = int(v) if k == "seed" else float(v)
+                    except ValueError:
+                        raise SystemExit(f"{path}: column {k!r} of job {r['job']!r} is not a number: {v!r}") from None
+            rows.append(row)
+    return rows
+
+
 def load_sweeps(roots: list[Path]) -> list[dict]:
     """``load_jobs`` of each folder; with several, a job is named ``<folder>/<job>``."""
     if len(roots) == 1:
@@ -275,17 +387,22 @@ def load_sweeps(roots: list[Path]) -> list[dict]:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("multirun_dirs", type=Path, nargs="+", metavar="multirun_dir")
+    ap.add_argument("multirun_dirs", type=Path, nargs="*", metavar="multirun_dir")
+    ap.add_argument("--jobs", type=Path, nargs="+", default=[], metavar="JOBS_CSV",
+                    help="also the rows of jobs.csv files an earlier collect wrote")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    if args.out is None and len(args.multirun_dirs) > 1:
-        ap.error("--out is required with several multirun folders")
+    if not args.multirun_dirs and not args.jobs:
+        ap.error("give a multirun folder or --jobs")
+    if args.out is None and (len(args.multirun_dirs) > 1 or args.jobs):
+        ap.error("--out is required with several multirun folders or with --jobs")
     out = args.out or args.multirun_dirs[0]
-    jobs = load_sweeps(args.multirun_dirs)
-    if not jobs:
+    jobs = load_sweeps(args.multirun_dirs) if args.multirun_dirs else []
+    if args.multirun_dirs and not jobs:
         raise SystemExit(f"no finished jobs (*/eval/metrics.json) under {' '.join(map(str, args.multirun_dirs))}")
+    earlier = [r for path in args.jobs for r in read_jobs_csv(path)]
     out.mkdir(parents=True, exist_ok=True)
-    rows = job_rows(jobs)
+    rows = once_per_seed(earlier + job_rows(jobs))
     groups = group_rows(rows)
     write_csv(out / "jobs.csv", rows)
     write_csv(out / "table.csv", groups)
@@ -309,7 +426,8 @@ def main(argv=None) -> None:
             error_vs_runtime(pts, f"{scenario}: error against run time", plots[-1], engine,
                              ylabel="late-third Chamfer to the simulator (m)")
     print(text)
-    print(f"\n{len(jobs)} jobs; wrote {out / 'table.md'}, {out / 'table.csv'}, {out / 'jobs.csv'}, "
+    print(f"\n{len(jobs)} jobs" + (f" and {len(earlier)} rows of {len(args.jobs)} jobs.csv" if earlier else "")
+          + f"; wrote {out / 'table.md'}, {out / 'table.csv'}, {out / 'jobs.csv'}, "
           + ", ".join(map(str, plots)))
 
 

@@ -11,22 +11,14 @@ against the simulator. One line per folder in each of the two panels.
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+import matplotlib.pyplot as plt  # noqa: E402
 
-
-def read_curve(path: Path) -> dict[str, list[float]]:
-    """Columns of ``curve.csv`` as float lists (train_time_s, motion_ratio, late_chamfer, ...)."""
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows:
-        raise ValueError(f"{path}: no rows (did a validation epoch finish?)")
-    return {k: [float(r[k]) for r in rows] for k in rows[0]}
+from intphys.dynamics.probe import read_curve  # noqa: E402
 
 
 def plot(curves: dict[str, dict[str, list[float]]], out: Path) -> Path:

@@ -72,7 +72,7 @@ def test_rollout_times_are_written_and_plotted_per_setting(tmp_path):
 
     def row(job, scenario, setting, seed, step_s, late):
         return {"job": job, "scenario": scenario, "setting": setting, "seed": seed, "step_s": step_s, "rollouts": 5,
-                "late_chamfer": late, "copy_last_late_chamfer": 0.035, "motion_ratio": {"granular": 1.1}}
+                "step_s_low": 0.9 * step_s, "step_s_high": 1.2 * step_s, "late_chamfer": late, "copy_last_late_chamfer": 0.035, "motion_ratio": {"granular": 1.1}}
 
     rows = [row("s/0", "granular_push", "default", 0, 0.010, 0.020), row("s/1", "granular_push", "default", 1, 0.012, 0.030),
             row("s/2", "granular_push", "ablation=delta_large", 0, 0.017, 0.017), row("t/0", "fluid_pour", "default", 0, 0.02, None)]
@@ -83,6 +83,7 @@ def test_rollout_times_are_written_and_plotted_per_setting(tmp_path):
         table = list(csv.DictReader(fh))
     assert [r["job"] for r in table] == ["s/0", "s/1", "s/2", "t/0"]
     assert table[1]["seed"] == "1" and float(table[1]["step_s"]) == 0.012 and table[0]["motion_ratio"] == "granular=1.100"
+    assert float(table[1]["step_s_low"]) == pytest.approx(0.0108) and float(table[1]["step_s_high"]) == pytest.approx(0.0144)
     assert all(p.stat().st_size > 1000 for p in written[1:])
     groups = bench_rollouts.by_setting(rows)
     assert [len(g) for g in groups.values()] == [2, 1, 1]

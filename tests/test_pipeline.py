@@ -31,6 +31,8 @@ def test_stage_all_at_tiny_scale(tmp_path, genesis_cache):
     t = metrics["timings"]
     assert t["dynamics_per_step_s"] > 0 and t["engine_per_frame_s"] > 0 and t["speedup_vs_engine"] > 0
     assert t["dynamics_per_step_bf16_s"] > 0 and "learned bf16" in r.stdout
+    v = metrics["validation"]           # the training probe's curve, read back
+    assert v["epochs"] >= 1 and v["late_chamfer"] > 0 and v["copy_last_late_chamfer"] > 0
     cases = {r["case"]: r for r in metrics["stability"]}
     assert set(cases) >= {"long_horizon", "dense_cloud", "sparse_cloud", "extrapolate"}
     assert all(r["finite"] for r in cases.values()), cases

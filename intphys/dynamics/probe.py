@@ -16,6 +16,10 @@ late Chamfer on the same episodes (the reference), one row per epoch: the curve 
 docs/dynamics.md that sets the default training budget. The particles are read only
 here, for this report; the model never trains on them unless its source is particles.
 
+``curve_tail`` reads the curve back: the mean of its last ``CURVE_TAIL_EPOCHS`` epochs is
+the validation score the evaluation records next to test and extrapolate (and the docs'
+"validation late Chamfer, last 10 epochs"), the split that picks defaults.
+
 Glossary: H rollout steps, N start points, P simulator particles.
 """
 
@@ -32,6 +36,42 @@ import torch
 from intphys.dynamics.data import EpisodeClouds
 from intphys.shared.episode import read_episode
 from intphys.shared.pointsets import late_start, matched_chamfer
+
+
+# Epochs of the curve's tail whose mean is a model's validation score: one epoch's
+# rollout scores move by several per cent from epoch to epoch at small scale.
+CURVE_TAIL_EPOCHS = 10
+
+
+def read_curve(path: Path) -> dict[str, list[float]]:
+    """Columns of a ``curve.csv`` as float lists (epoch, train_time_s, motion_ratio,
+    late_chamfer, val_loss, copy_last_late_chamfer), one entry per validation epoch."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ValueError(f"{path}: no rows (did a validation epoch finish?)")
+    return {k: [float(r[k]) for r in rows] for k in rows[0]}
+
+
+def curve_tail(path: Path, epochs: int = CURVE_TAIL_EPOCHS) -> dict | None:
+    """The validation score of a trained model: the means of ``late_chamfer``,
+    ``motion_ratio`` and copy-last's late Chamfer over the last ``epochs`` rows of its
+    ``curve.csv`` (fewer where it has fewer), with ``epochs`` the rows used. None where
+    the model has no curve (a baseline without the probe) or the curve holds no finite
+    score; a NaN epoch (a diverged rollout) makes the mean NaN, as it should."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        curve = read_curve(path)
+    except ValueError:
+        return None
+    tail = {k: v[-epochs:] for k, v in curve.items()}
+    if not np.isfinite(tail["late_chamfer"]).any():
+        return None
+    return {"epochs": len(tail["late_chamfer"]), "late_chamfer": float(np.mean(tail["late_chamfer"])),
+            "motion_ratio": float(np.mean(tail["motion_ratio"])),
+            "copy_last_late_chamfer": float(np.mean(tail["copy_last_late_chamfer"]))}
 
 
 def late_matched_chamfer(pred: np.ndarray, truth: np.ndarray) -> float:

@@ -93,6 +93,17 @@ def _motion(metrics: dict) -> list[str]:
     return lines + [""]
 
 
+def _validation(metrics: dict) -> list[str]:
+    """The training probe's validation rollouts (the split that picks defaults), when the model has them."""
+    v = metrics.get("validation")
+    if not v:
+        return []
+    return ["## Validation (training probe)", "",
+            f"Mean of the last {v['epochs']} epochs of the dynamics stage's `curve.csv` (whole validation "
+            f"episodes from frame 0, free materials together): late Chamfer {_f(v['late_chamfer'])} against "
+            f"copy-last's {_f(v['copy_last_late_chamfer'])}, motion ratio {_f(v['motion_ratio'], '.3f')}.", ""]
+
+
 def _floor(metrics: dict) -> list[str]:
     floors = metrics.get("perception_floor") or {}
     if not floors:
@@ -187,7 +198,8 @@ def write_report(path: Path, metrics: dict, figures: dict) -> Path:
     lines = [f"# Evaluation: {metrics['scenario']} ({metrics['scale']} scale), model: {metrics.get('model', 'learned')}",
              "", f"Materials: {', '.join(metrics['materials'])}. Distances in metres; rollouts start from "
              f"{start} and are scored against the simulator's particles at every step.", "",
-             *_rollout_error(metrics), *_motion(metrics), *_floor(metrics), *_particle_error(metrics),
+             *_rollout_error(metrics), *_motion(metrics), *_validation(metrics), *_floor(metrics),
+             *_particle_error(metrics),
              *_quantities(metrics),
              *_perception(metrics), *_timings(metrics["timings"]), *_stability(metrics["stability"])]
     if metrics.get("rollouts_dir"):

@@ -36,6 +36,7 @@ from intphys.dynamics import inference
 from intphys.dynamics.kernels import NATIVE_BF16
 from intphys.dynamics.nerf_dy import stage as nerf_dy_stage
 from intphys.dynamics.nerf_dy.readout import nerf_dy_rollout
+from intphys.dynamics.probe import curve_tail
 from intphys.dynamics.stage import frame_stride
 from intphys.evaluate.figures import VideoInput, log_tensorboard, make_figures, video_input
 from intphys.evaluate.methods import active_methods, bf16_rollouts_on, copy_last_rollout, runs_bf16
@@ -78,6 +79,15 @@ def dynamics_summary(cfg: DictConfig, index: DatasetIndex) -> dict:
     summary = json.loads(path.read_text())
     summary["checkpoint"] = str(recorded_file(summary["checkpoint"], path.parent))
     return summary
+
+
+def validation_score(dyn: dict) -> dict | None:
+    """``curve_tail`` of the trained model's ``curve.csv`` (next to its checkpoint): the
+    mean validation late Chamfer, motion ratio and copy-last's over the last epochs.
+    None for a model without one (copy-last; NeRF-dy keeps its own forward curve)."""
+    if not dyn.get("checkpoint"):
+        return None
+    return curve_tail(Path(dyn["checkpoint"]).parent / "curve.csv")
 
 
 def model_source_key(cfg: DictConfig) -> str:
@@ -342,6 +352,8 @@ def run(cfg: DictConfig) -> dict:
                "floor_source": "particle subset" if cfg.dynamics.data.source == "particles" else "inferred clouds",
                "quantities": list(st.quantities),
                "timings": stage_timings(cfg, dyn, results, engine_times, engine_name, st.pts_dir),
+               # The validation split's score from training (what picks defaults), beside test's.
+               "validation": validation_score(dyn),
                "stability": stiff, "avg_neighbours": dyn.get("avg_neighbours"), "radius_m": dyn.get("radius_m"),
                "tie_tolerance": float(ev.tie_tolerance), "versus_copy_last": verdicts,
                "beats_copy_last": {s: v == "beats copy-last" for s, v in verdicts.items()},

@@ -57,12 +57,19 @@ def test_run_evaluate_writes_motion_quantities_floor_and_rollouts(pour, monkeypa
         cfg.eval.bf16_rollouts = True      # on every CPU (emulated where it has no bfloat16)
     index = DatasetIndex.from_config(cfg)
     fake_clouds(cfg, index)
-    monkeypatch.setattr(stage, "dynamics_summary", lambda cfg, index: {"checkpoint": "stand-in"})
+    # The stand-in model's folder holds a training curve: its tail is the validation score.
+    model_dir = Path(cfg.paths.output_dir) / "model"
+    model_dir.mkdir(parents=True)
+    (model_dir / "curve.csv").write_text("epoch,step,train_time_s,motion_ratio,late_chamfer,val_loss,"
+                                         "copy_last_late_chamfer\n0,4,1.0,0.5,0.03,0.1,0.08\n1,8,2.0,0.7,0.02,0.1,0.08\n")
+    monkeypatch.setattr(stage, "dynamics_summary", lambda cfg, index: {"checkpoint": str(model_dir / "best.ckpt")})
     monkeypatch.setattr(inference, "load_dynamics", lambda path: None)
     monkeypatch.setattr(inference, "rollout", sinking)
     summary = stage.run(cfg)
     out = Path(cfg.paths.output_dir) / "eval"
     m = strict_json((out / "metrics.json").read_text())
+    assert m["validation"] == pytest.approx({"epochs": 2, "late_chamfer": 0.025, "motion_ratio": 0.6,
+                                             "copy_last_late_chamfer": 0.08})
     assert m["quantities"] == ["poured_fraction"] and set(m["perception_floor"]) == {"test", "extrapolate"}
     for method in ("learned", "learned_bf16", "copy_last"):
         for split in ("test", "extrapolate"):
@@ -82,6 +89,7 @@ def test_run_evaluate_writes_motion_quantities_floor_and_rollouts(pour, monkeypa
         assert copy.shape[0] == 11 and (copy == start).all()
         np.testing.assert_allclose(f["learned/points"][3], start + [0, 0, -0.004], atol=1e-6)
     report = (out / "report.md").read_text()
+    assert "late Chamfer 0.0250 against copy-last's 0.0800" in report
     assert "## Motion and density-matched Chamfer" in report and "| learned | test | poured_fraction |" in report
     for name in ("chamfer_matched_per_step.png", "poured_fraction_per_step.png", "chamfer_per_step.png"):
         assert (out / name).exists()

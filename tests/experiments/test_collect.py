@@ -11,7 +11,7 @@ from experiments.collect import group_rows, job_rows, load_jobs, main, setting_l
 
 
 def fake_job(root, name, overrides, late, chamfer=0.05, model="learned", scenario="granular_push", seed=0,
-             step_s=0.002, motion=0.8):
+             step_s=0.002, motion=0.8, validation=None):
     """A finished multirun job: eval/metrics.json with the keys the collector reads + overrides."""
     job = root / name
     (job / "eval").mkdir(parents=True)
@@ -28,6 +28,9 @@ def fake_job(root, name, overrides, late, chamfer=0.05, model="learned", scenari
                            "learned_bf16": {"test": split(late, motion, step_s / 2)},
                            "copy_last": {"test": split(0.09, 0.0, 1e-5)}},
                "timings": {"engine_per_frame_s": 0.12}}
+    if validation is not None:          # the training curve's tail (late Chamfer, copy-last's)
+        metrics["validation"] = {"epochs": 10, "late_chamfer": validation[0], "motion_ratio": 0.9,
+                                 "copy_last_late_chamfer": validation[1]}
     (job / "eval" / "metrics.json").write_text(json.dumps(metrics))
 
 
@@ -144,6 +147,26 @@ def test_plots_name_a_setting_by_what_tells_it_from_the_others():
     assert both == {"a.steps=1 b.steps=2": "a.steps=1", "a.steps=3 b.steps=2": "a.steps=3"}
 
 
+def test_labels_of_a_one_knob_sweep_leave_out_the_base_values():
+    # Five settings around a base (L=2, grid 0.6): each label names only what it changes;
+    # the base keeps its pairs, so the figure still says what the others change from.
+    base = {"dynamics.network.steps": "2", "scale.grid_resolution_factor": "0.6", "dynamics.graph.delta_scale": "1.0"}
+    changes = [{}, {"dynamics.network.steps": "1"}, {"dynamics.network.steps": "3"},
+               {"scale.grid_resolution_factor": "0.4"}, {"dynamics.graph.delta_scale": "1.5"}]
+    settings = [" ".join(f"{k}={v}" for k, v in {**base, **c}.items()) for c in changes]
+    assert list(short_settings(settings).values()) == [
+        "steps=2 grid_resolution_factor=0.6 delta_scale=1.0", "steps=1", "steps=3",
+        "grid_resolution_factor=0.4", "delta_scale=1.5"]
+    # Below five settings, and where no value holds a majority (a full 3 x 2 grid), the
+    # labels keep every pair that varies.
+    assert list(short_settings(settings[:4]).values())[1] == "steps=1 grid_resolution_factor=0.6"
+    grid = [f"a.steps={n} b.grid={g}" for n in (1, 2, 3) for g in (0.4, 0.6)]
+    assert list(short_settings(grid).values()) == [s.replace("a.", "").replace("b.", "") for s in grid]
+    # A setting that lacks a key: no base value for it is dropped.
+    lacking = settings + ["dynamics.network.steps=3 scale.grid_resolution_factor=0.6"]
+    assert short_settings(lacking)[lacking[-1]] == "steps=3"
+
+
 def test_a_folder_without_finished_jobs_says_so(tmp_path):
     with pytest.raises(SystemExit, match="no finished jobs"):
         main([str(tmp_path)])
@@ -169,3 +192,59 @@ def test_the_per_particle_error_is_a_column_only_where_a_method_has_it(tmp_path)
     grid(plain)
     main([str(plain), "--out", str(plain / "out")])
     assert "per-particle error" not in (plain / "out" / "table.md").read_text()
+
+
+def test_an_earlier_jobs_csv_adds_its_seeds_to_a_new_multirun(tmp_path, capsys):
+    # Seed 0 was collected before (its job folder is gone); seeds 1 and 2 are a new multirun.
+    fake_job(tmp_path / "old", "0", ["ablation=none", "seed=0"], 0.01, seed=0)
+    main([str(tmp_path / "old"), "--out", str(tmp_path / "first")])
+    for i, (seed, late) in enumerate([(1, 0.02), (2, 0.03)]):
+        fake_job(tmp_path / "new", str(i), ["ablation=none", f"seed={seed}"], late, seed=seed)
+    main([str(tmp_path / "new"), "--jobs", str(tmp_path / "first" / "jobs.csv"), "--out", str(tmp_path / "all")])
+    assert "2 jobs and 2 rows of 1 jobs.csv" in capsys.readouterr().out
+    ours = next(g for g in read_csv(tmp_path / "all" / "table.csv") if g["method"] == "learned")
+    assert ours["n"] == "3" and ours["seeds"] == "0 1 2"
+    assert float(ours["late_chamfer"]) == pytest.approx(0.02) and float(ours["late_chamfer_std"]) == pytest.approx(0.01)
+    floor = next(g for g in read_csv(tmp_path / "all" / "table.csv") if g["method"].startswith("copy_last"))
+    assert floor["n"] == "3" and float(floor["push_displacement_last_error"]) == pytest.approx(0.18)
+    # A jobs.csv alone rebuilds the same table.
+    main(["--jobs", str(tmp_path / "all" / "jobs.csv"), "--out", str(tmp_path / "again")])
+    assert (tmp_path / "again" / "table.md").read_text() == (tmp_path / "all" / "table.md").read_text()
+
+
+def test_one_seed_collected_twice_counts_once_and_two_results_under_one_name_fail(tmp_path, capsys):
+    fake_job(tmp_path / "a", "0", ["ablation=none", "seed=0"], 0.01, seed=0)
+    main([str(tmp_path / "a"), "--out", str(tmp_path / "first")])
+    main([str(tmp_path / "a"), "--jobs", str(tmp_path / "first" / "jobs.csv"), "--out", str(tmp_path / "twice")])
+    assert "repeats job 0" in capsys.readouterr().out
+    assert next(g for g in read_csv(tmp_path / "twice" / "table.csv") if g["method"] == "learned")["n"] == "1"
+    fake_job(tmp_path / "b", "0", ["ablation=none", "seed=0"], 0.04, seed=0)      # retrained: other numbers
+    with pytest.raises(SystemExit, match="both 'ablation=none' seed 0"):
+        main([str(tmp_path / "b"), "--jobs", str(tmp_path / "first" / "jobs.csv"), "--out", str(tmp_path / "clash")])
+
+
+def test_a_file_that_is_not_a_jobs_csv_is_named(tmp_path):
+    bad = tmp_path / "table.csv"
+    bad.write_text("scene,setting\nx,y\n")
+    with pytest.raises(SystemExit, match="table.csv: not a jobs.csv"):
+        main(["--jobs", str(bad), "--out", str(tmp_path / "out")])
+    with pytest.raises(SystemExit):                     # --jobs without --out: where would it write?
+        main(["--jobs", str(bad)])
+
+
+def test_the_validation_score_is_a_column_with_the_seeds_that_have_it(tmp_path):
+    # Seeds 1 and 2 were evaluated with the validation score, seed 0 before it existed.
+    fake_job(tmp_path, "0", ["seed=0"], 0.01, seed=0)
+    fake_job(tmp_path, "1", ["seed=1"], 0.02, seed=1, validation=(0.03, 0.06))
+    fake_job(tmp_path, "2", ["seed=2"], 0.03, seed=2, validation=(0.05, 0.06))
+    main([str(tmp_path), "--out", str(tmp_path / "out")])
+    table = (tmp_path / "out" / "table.md").read_text().splitlines()
+    assert "| validation late Chamfer | validation motion |" in table[0]
+    learned = next(line for line in table if "| learned |" in line)
+    assert "| 0.0400 ± 0.0141 (n=2) | 0.90 ± 0.00 (n=2) |" in learned and "| 3 |" in learned
+    floor = next(line for line in table if "| copy_last" in line)
+    assert "| 0.0600 ± 0.0000 (n=2) | - |" in floor
+    # Without any validation score the table has no such columns.
+    fake_job(tmp_path / "old", "0", ["seed=0"], 0.01, seed=0)
+    main([str(tmp_path / "old"), "--out", str(tmp_path / "old_out")])
+    assert "validation" not in (tmp_path / "old_out" / "table.md").read_text()
