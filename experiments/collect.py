@@ -93,14 +93,15 @@ def setting_label(overrides: dict) -> str:
 BASE_VALUES_DROPPED_FROM = 5
 
 
-def short_settings(settings: list[str]) -> dict[str, str]:
+def short_settings(settings: list[str], base_name: str | None = None) -> dict[str, str]:
     """Each setting label -> the part that tells it from the others in ``settings``, for
     plots: the key=value pairs all of them share are dropped, and keys keep their last
     dotted part (``dynamics.network.steps=2`` -> ``steps=2``) unless two would then read
     the same. With ``BASE_VALUES_DROPPED_FROM`` settings or more, a pair whose value more
     than half of the settings share (the sweep's base value of that key) is dropped too,
-    and the setting left with nothing, the base itself, keeps its pairs. 'default' stays
-    'default'; a setting left with nothing is ''."""
+    and the setting left with nothing, the base itself, keeps its pairs (or reads
+    ``base_name`` when one is given, for plots whose slots are too narrow for them).
+    'default' stays 'default'; a setting left with nothing is ''."""
     pairs = {s: dict(p.split("=", 1) for p in s.split()) if s != "default" else {} for s in settings}
     common = set.intersection(*(set(p.items()) for p in pairs.values())) if pairs else set()
     keys = {k for p in pairs.values() for k in p}
@@ -114,7 +115,8 @@ def short_settings(settings: list[str]) -> dict[str, str]:
     labels = {s: "default" if s == "default" else label(p, set()) for s, p in pairs.items()}
     base = _majority_pairs(list(pairs.values())) - common if len(pairs) >= BASE_VALUES_DROPPED_FROM else set()
     if base:
-        shorter = {s: "default" if s == "default" else label(p, base) or labels[s] for s, p in pairs.items()}
+        shorter = {s: "default" if s == "default" else label(p, base) or base_name or labels[s]
+                   for s, p in pairs.items()}
         if len(set(shorter.values())) == len(shorter):     # still one label a setting
             labels = shorter
     return labels
@@ -295,14 +297,19 @@ def _panels_per_split(groups: list[dict], title: str, ylabel: str, path: Path, d
     for ax, split in zip(axes[0], splits):
         gs = [g for g in groups if g["split"] == split]
         draw(ax, gs)
-        short = short_settings([g["setting"] for g in gs])
+        settings = [g["setting"] for g in gs]
+        # The base of a one-knob sweep reads "base" under its bars (its four or more pairs,
+        # one line each, run into the neighbouring labels) and is spelled out in the title.
+        short = short_settings(settings, base_name="base")
+        base = next((s for s in settings if short[s] == "base"), None)
         # one line per key=value, under the method
         labels = [g["method"] if short[g["setting"]] in ("default", "")
                   else "\n".join([g["method"], *short[g["setting"]].split(" ")]) for g in gs]
         upright = any("\n" in label for label in labels)     # slanted multi-line labels overlap
         ax.set_xticks(range(len(gs)), labels, rotation=90 if upright else 35, ha="center" if upright else "right",
                       fontsize=7)
-        ax.set_title(f"{title}, {split}")
+        ax.set_title(f"{title}, {split}" + (f"\nbase: {short_settings(settings)[base]}" if base else ""),
+                     fontsize=10)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()

@@ -157,6 +157,9 @@ def test_labels_of_a_one_knob_sweep_leave_out_the_base_values():
     assert list(short_settings(settings).values()) == [
         "steps=2 grid_resolution_factor=0.6 delta_scale=1.0", "steps=1", "steps=3",
         "grid_resolution_factor=0.4", "delta_scale=1.5"]
+    # The bar charts name the base "base" (and spell it out in the title); the rest stay.
+    named = short_settings(settings, base_name="base")
+    assert list(named.values()) == ["base", "steps=1", "steps=3", "grid_resolution_factor=0.4", "delta_scale=1.5"]
     # Below five settings, and where no value holds a majority (a full 3 x 2 grid), the
     # labels keep every pair that varies.
     assert list(short_settings(settings[:4]).values())[1] == "steps=1 grid_resolution_factor=0.6"
