@@ -56,6 +56,10 @@ grid:
   extent: 55
   extent_unit: cm
   center_m: [-0.03, 0.0, 0.275]
+# The paper's share. At small scale (x 8 = 40 %), 0.1 was better on validation in all three
+# seeds (late Chamfer 0.0661/0.0641/0.0643 against 0.0757/0.0742/0.0724 m), level on test
+# and extrapolate within the seed spread, at 2.2x the step and training time: kept at 0.05
+# (experiments/README.md, "tradeoff candidates over three seeds").
 fps_ratio: 0.05
 delta: 0.2                      # neighbour radius, paper units
 d_min: 0.08                     # spacing-loss threshold, paper units
