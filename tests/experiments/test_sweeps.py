@@ -77,3 +77,50 @@ def test_a_two_job_multirun_of_each_experiment_runs_and_collects(experiment, swe
         assert len(rows) == 2 and "ablation=delta_small" in rows[0] and "ablation=none" in rows[1]
         assert all(" seed=0 |" in row for row in rows)
         assert rows[0].endswith("| 1.00 |") and float(rows[1].split(" | ")[4]) > 0
+
+
+# The README's two launchers and the plugin class each must resolve to (installed by setup).
+LAUNCHERS = {
+    "local": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher",
+    "slurm": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
+}
+
+
+@pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
+def test_the_readme_launchers_compose_with_an_experiment_and_their_plugins_import(launcher):
+    import importlib
+
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["experiment=paper_table", f"hydra/launcher={launcher}"],
+                      return_hydra_config=True)
+    target = cfg.hydra.launcher._target_
+    assert target == LAUNCHERS[launcher]
+    module, name = target.rsplit(".", 1)
+    assert hasattr(importlib.import_module(module), name), target
+    if launcher == "slurm":
+        assert cfg.hydra.launcher.gpus_per_node == 1 and cfg.hydra.launcher.timeout_min > 0
+    else:
+        assert cfg.hydra.launcher.n_jobs == 2
+
+
+@pytest.mark.slow
+def test_a_two_job_multirun_through_the_joblib_launcher_runs_in_parallel_and_generates_once(tmp_path):
+    """Two seeds of one dataset side by side (hydra/launcher=local): both jobs finish, and
+    the dataset's lock lets one of them generate while the other reuses its episodes."""
+    args = [sys.executable, str(ROOT / "run.py"), "-m", "hydra/launcher=local", "stage=generate", "scale=tiny",
+            "generate.engine=analytic", "logger=none", "debug=fast", "seed=0,1",
+            f"paths.cache_dir={tmp_path / 'cache'}", f"hydra.sweep.dir={tmp_path / 'sweep'}"]
+    r = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out[-3000:]
+    assert "Joblib.Parallel(n_jobs=2" in out and "is launching 2 jobs" in out
+    assert {p.name for p in (tmp_path / "sweep").iterdir() if p.is_dir()} >= {"0", "1"}
+    generated = [int(line.split("generated ")[1].split(",")[0]) for line in out.splitlines()
+                 if "episodes generated" in line]
+    reused = [int(line.split("reused ")[1].split(",")[0]) for line in out.splitlines() if "episodes generated" in line]
+    assert len(generated) == 4, out[-3000:]     # 2 jobs x (train/val/test dataset, extrapolate dataset)
+    assert sum(generated) == sum(reused) > 0    # every episode made once, by one job, and reused by the other
