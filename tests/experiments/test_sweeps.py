@@ -4,7 +4,9 @@ of one scene share a cache, so each dataset and its clouds are made once."""
 
 from __future__ import annotations
 
+import importlib
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -33,16 +35,22 @@ def test_every_experiment_file_has_a_two_job_cut():
     assert set(TWO_JOBS) == {p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")}
 
 
-@pytest.mark.parametrize("experiment", sorted(TWO_JOBS))
-def test_an_experiment_file_overrides_the_main_config(experiment):
-    """Its sweep folder is multirun/<experiment>/ (the README's collect commands), not the
-    main config's multirun/<scene>/, and its own settings win over config.yaml's."""
+def compose_with_hydra(overrides: list[str]):
+    """The config with its ``hydra:`` node (sweep folder, launcher), which
+    ``intphys.shared.compose.compose_config`` leaves out."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"experiment={experiment}"], return_hydra_config=True)
+        return compose(config_name="config", overrides=overrides, return_hydra_config=True)
+
+
+@pytest.mark.parametrize("experiment", sorted(TWO_JOBS))
+def test_an_experiment_file_overrides_the_main_config(experiment):
+    """Its sweep folder is multirun/<experiment>/ (the README's collect commands), not the
+    main config's multirun/<scene>/, and its own settings win over config.yaml's."""
+    cfg = compose_with_hydra([f"experiment={experiment}"])
     assert cfg.hydra.sweep.dir.startswith(f"multirun/{experiment}/"), cfg.hydra.sweep.dir
     if experiment == "tradeoff":
         assert list(cfg.eval.stiff_cases) == []     # the sweep times the rollouts, not the stiff cases
@@ -88,15 +96,7 @@ LAUNCHERS = {
 
 @pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
 def test_the_readme_launchers_compose_with_an_experiment_and_their_plugins_import(launcher):
-    import importlib
-
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=["experiment=paper_table", f"hydra/launcher={launcher}"],
-                      return_hydra_config=True)
+    cfg = compose_with_hydra(["experiment=paper_table", f"hydra/launcher={launcher}"])
     target = cfg.hydra.launcher._target_
     assert target == LAUNCHERS[launcher]
     module, name = target.rsplit(".", 1)
@@ -119,8 +119,8 @@ def test_a_two_job_multirun_through_the_joblib_launcher_runs_in_parallel_and_gen
     assert r.returncode == 0, out[-3000:]
     assert "Joblib.Parallel(n_jobs=2" in out and "is launching 2 jobs" in out
     assert {p.name for p in (tmp_path / "sweep").iterdir() if p.is_dir()} >= {"0", "1"}
-    generated = [int(line.split("generated ")[1].split(",")[0]) for line in out.splitlines()
-                 if "episodes generated" in line]
-    reused = [int(line.split("reused ")[1].split(",")[0]) for line in out.splitlines() if "episodes generated" in line]
-    assert len(generated) == 4, out[-3000:]     # 2 jobs x (train/val/test dataset, extrapolate dataset)
-    assert sum(generated) == sum(reused) > 0    # every episode made once, by one job, and reused by the other
+    # The generate stage's summary line, once per dataset and job
+    counts = [(int(g), int(r)) for g, r in re.findall(r"episodes generated (\d+), reused (\d+)", out)]
+    assert len(counts) == 4, out[-3000:]        # 2 jobs x (train/val/test dataset, extrapolate dataset)
+    generated, reused = (sum(c) for c in zip(*counts))
+    assert generated == reused > 0              # every episode made once, by one job, and reused by the other
